@@ -1,0 +1,3 @@
+from w2l_mission.cli import main
+
+raise SystemExit(main())

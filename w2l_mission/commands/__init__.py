@@ -1,0 +1,1 @@
+"""One module per `w2l` subcommand; see `w2l_mission.cli`."""

@@ -1,0 +1,232 @@
+"""The waypoint path and the direction field the low-level planner steers by (DESIGN §2).
+
+The path is a 4-connected sequence of navigable cells from start to goal, found by A* with a cost that keeps
+it clear of land, or given by the user as a line. The direction field gives, for every navigable cell, the
+command the vehicle follows when it believes it is there: along the path towards the goal, or back to it.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import deque
+
+import numpy as np
+from scipy import ndimage
+
+from w2l_mission.errors import W2LError
+from w2l_mission.geo.grid import DOWN, LAND, LEFT, NO_DIRECTION, RIGHT, STEPS, UP, GridMap
+
+# How much a cell right against land costs on top of the unit step, relative to one clear of it: large
+# enough that A* detours several cells to keep its clearance, small enough that a narrow channel is still used.
+CLEARANCE_WEIGHT = 10.0
+_FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def _describe_cell(grid: GridMap, cell) -> str:
+    row, col = int(cell[0]), int(cell[1])
+    if grid.crs is None:
+        return f"cell (row {row}, col {col})"
+    lon, lat = grid.cell_to_lonlat(row, col)
+    return f"cell (row {row}, col {col}) at {float(lat):.5f} N, {float(lon):.5f} E"
+
+
+def distance_to_land_m(grid: GridMap) -> np.ndarray:
+    """Euclidean distance from each cell centre to the nearest land cell centre, in metres (inf without land)."""
+    land = grid.classes == LAND
+    if not land.any():
+        return np.full(grid.shape, np.inf)
+    return ndimage.distance_transform_edt(~land) * grid.cell_size
+
+
+def clearance_cost(grid: GridMap, clearance_m: float) -> np.ndarray:
+    """Cost of entering each cell: 1, plus a penalty rising linearly as the cell comes closer than
+    `clearance_m` to land; inf on land."""
+    cost = np.ones(grid.shape)
+    if clearance_m > 0:
+        shortfall = np.clip((clearance_m - distance_to_land_m(grid)) / clearance_m, 0.0, 1.0)
+        cost += CLEARANCE_WEIGHT * shortfall
+    cost[grid.classes == LAND] = np.inf
+    return cost
+
+
+def snap_to_navigable(grid: GridMap, cell, max_distance_m: float, what: str) -> tuple[tuple[int, int], float]:
+    """The navigable cell nearest to `cell` and the distance moved in metres.
+
+    Real coastlines are coarse (GSHHG puts both St. Thomas end points inside land), so start and goal are
+    moved to the nearest water; a point further than `max_distance_m` from water is an error, not a guess.
+    """
+    row, col = int(cell[0]), int(cell[1])
+    if not bool(grid.in_bounds(row, col)):
+        raise W2LError(f"{what}: {_describe_cell(grid, (row, col))} lies outside the map bounds; widen the bounds")
+    land = grid.classes == LAND
+    if land.all():
+        raise W2LError(f"{what}: the map has no navigable water at all; check the land layer and the bounds")
+    if not land[row, col]:
+        return (row, col), 0.0
+    distance, (rows, cols) = ndimage.distance_transform_edt(land, return_indices=True)
+    moved_m = float(distance[row, col]) * grid.cell_size
+    if moved_m > max_distance_m:
+        raise W2LError(
+            f"{what}: {_describe_cell(grid, (row, col))} is on land {moved_m:.0f} m from the nearest water, "
+            f"more than snap_max_m = {max_distance_m:.0f} m; move the point into water or raise snap_max_m"
+        )
+    return (int(rows[row, col]), int(cols[row, col])), moved_m
+
+
+def _check_connected(grid: GridMap, start, goal) -> None:
+    labels, _ = ndimage.label(grid.navigable(), structure=_FOUR)
+    start_label, goal_label = labels[tuple(start)], labels[tuple(goal)]
+    if start_label != goal_label:
+        start_cells = int(np.count_nonzero(labels == start_label))
+        goal_cells = int(np.count_nonzero(labels == goal_label))
+        raise W2LError(
+            f"goal unreachable: the goal {_describe_cell(grid, goal)} lies in a body of water of "
+            f"{goal_cells} cells cut off by land from the start's body of water ({start_cells} cells); "
+            "widen the bounds, use smaller cells, or check the land layer"
+        )
+
+
+def astar_path(grid: GridMap, start, goal, clearance_m: float = 0.0) -> np.ndarray:
+    """Least-cost 4-connected path of navigable cells from `start` to `goal` as an (N, 2) array of (row, col).
+
+    Lanes (NO_SURFACE) may be crossed underwater, so only land blocks the search.
+    """
+    start, goal = (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
+    for what, cell in (("start", start), ("goal", goal)):
+        if not bool(grid.in_bounds(*cell)) or grid.classes[cell] == LAND:
+            raise W2LError(f"{what}: {_describe_cell(grid, cell)} is not navigable water")
+    _check_connected(grid, start, goal)
+    cost = clearance_cost(grid, clearance_m)
+    height, width = grid.shape
+    best = np.full(grid.shape, np.inf)
+    parent = np.full(grid.shape + (2,), -1, dtype=np.int64)
+    best[start] = 0.0
+    # Manhattan distance is admissible: every step costs at least 1. The counter breaks ties first-in-first-out,
+    # which makes the path a deterministic function of the grid.
+    frontier = [(abs(start[0] - goal[0]) + abs(start[1] - goal[1]), 0, start)]
+    counter = 0
+    done = np.zeros(grid.shape, dtype=bool)
+    while frontier:
+        _, _, cell = heapq.heappop(frontier)
+        if done[cell]:
+            continue
+        done[cell] = True
+        if cell == goal:
+            break
+        for d_row, d_col in STEPS:
+            nxt = (cell[0] + int(d_row), cell[1] + int(d_col))
+            if not (0 <= nxt[0] < height and 0 <= nxt[1] < width) or done[nxt]:
+                continue
+            candidate = best[cell] + cost[nxt]
+            if candidate < best[nxt]:
+                best[nxt] = candidate
+                parent[nxt] = cell
+                counter += 1
+                heuristic = abs(nxt[0] - goal[0]) + abs(nxt[1] - goal[1])
+                heapq.heappush(frontier, (candidate + heuristic, counter, nxt))
+    cells = [goal]
+    while cells[-1] != start:
+        cells.append((int(parent[cells[-1]][0]), int(parent[cells[-1]][1])))
+    return np.array(cells[::-1], dtype=np.int64)
+
+
+def is_four_connected(path: np.ndarray) -> bool:
+    steps = np.abs(np.diff(np.asarray(path), axis=0)).sum(axis=1)
+    return bool(np.all(steps == 1))
+
+
+def path_length_m(path: np.ndarray, cell_size: float) -> float:
+    return float(len(path) - 1) * cell_size
+
+
+def rasterize_path_line(grid: GridMap, line, source: str = "path") -> np.ndarray:
+    """Cells of a user-given LineString (in the grid's CRS) as a checked 4-connected path.
+
+    The line is sampled at a quarter cell, so no cell it crosses is skipped; where it crosses a cell corner
+    diagonally, the navigable one of the two side cells is inserted (the one nearer the line if both are).
+    """
+    coords = np.asarray(line.coords, dtype=float)[:, :2]
+    if len(coords) < 2:
+        raise W2LError(f"{source}: the path line needs at least two vertices")
+    samples = [coords[0]]
+    for a, b in zip(coords[:-1], coords[1:]):
+        count = max(1, int(np.ceil(np.hypot(*(b - a)) / (grid.cell_size / 4))))
+        t = np.linspace(0.0, 1.0, count + 1)[1:]
+        samples.extend(a + (b - a) * t[:, None])
+    samples = np.array(samples)
+    rows, cols = grid.xy_to_cell(samples[:, 0], samples[:, 1])
+    cells: list[tuple[int, int]] = []
+    for row, col in zip(rows.tolist(), cols.tolist()):
+        if not bool(grid.in_bounds(row, col)):
+            raise W2LError(f"{source}: the path line leaves the map bounds near row {row}, col {col}; widen the bounds")
+        if cells and (row, col) == cells[-1]:
+            continue
+        if cells and abs(row - cells[-1][0]) + abs(col - cells[-1][1]) == 2:
+            prev = cells[-1]
+            side_a, side_b = (prev[0], col), (row, prev[1])
+            options = [c for c in (side_a, side_b) if grid.classes[c] != LAND] or [side_a]
+            cells.append(min(options, key=lambda c: _distance_to_line(grid, line, c)))
+        cells.append((row, col))
+    path = np.array(cells, dtype=np.int64)
+    on_land = grid.classes[path[:, 0], path[:, 1]] == LAND
+    if on_land.any():
+        first = path[np.argmax(on_land)]
+        raise W2LError(f"{source}: the path line crosses land at {_describe_cell(grid, first)}; route it through water")
+    _, first_index, counts = np.unique(path, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        repeated = path[np.sort(first_index[counts > 1])[0]]
+        raise W2LError(f"{source}: the path line passes {_describe_cell(grid, repeated)} twice; give a line that does not cross itself")
+    return path
+
+
+def _distance_to_line(grid: GridMap, line, cell) -> float:
+    from shapely.geometry import Point
+
+    x, y = grid.cell_to_xy(*cell)
+    return line.distance(Point(float(x), float(y)))
+
+
+def direction_field(classes: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """For every navigable cell, the command (UP/DOWN/LEFT/RIGHT) the vehicle takes when it believes it is there.
+
+    On the path: towards the next waypoint (none at the goal). Off it: one step along a shortest 4-connected
+    route back to the path, breaking ties towards the waypoint furthest along, so that a vehicle pushed off
+    the path re-joins ahead rather than behind. Land and water that cannot reach the path get NO_DIRECTION.
+    """
+    classes = np.asarray(classes)
+    path = np.asarray(path, dtype=np.int64)
+    height, width = classes.shape
+    field = np.full(classes.shape, NO_DIRECTION, dtype=np.int8)
+    distance = np.full(classes.shape, -1, dtype=np.int64)
+    progress = np.full(classes.shape, -1, dtype=np.int64)  # index of the waypoint a cell's route re-joins
+    step_to_command = {(-1, 0): UP, (1, 0): DOWN, (0, -1): LEFT, (0, 1): RIGHT}
+    for index, (row, col) in enumerate(path):
+        distance[row, col] = 0
+        progress[row, col] = index
+        if index + 1 < len(path):
+            d_row, d_col = path[index + 1] - path[index]
+            field[row, col] = step_to_command[(int(d_row), int(d_col))]
+    # Breadth-first, one ring at a time: a cell's progress is the best progress among its neighbours in the
+    # previous ring, which needs that whole ring settled first.
+    ring = [tuple(cell) for cell in path.tolist()]
+    depth = 0
+    while ring:
+        depth += 1
+        next_ring: list[tuple[int, int]] = []
+        for row, col in ring:
+            for d_row, d_col in STEPS:
+                r, c = row + int(d_row), col + int(d_col)
+                if 0 <= r < height and 0 <= c < width and classes[r, c] != LAND and distance[r, c] == -1:
+                    distance[r, c] = depth
+                    next_ring.append((r, c))
+        for r, c in next_ring:
+            best_progress, best_command = -1, NO_DIRECTION
+            for command, (d_row, d_col) in enumerate(STEPS):
+                nr, nc = r + int(d_row), c + int(d_col)
+                if 0 <= nr < height and 0 <= nc < width and distance[nr, nc] == depth - 1:
+                    if progress[nr, nc] > best_progress:
+                        best_progress, best_command = progress[nr, nc], command
+            progress[r, c] = best_progress
+            field[r, c] = best_command
+        ring = next_ring
+    return field

@@ -1,0 +1,68 @@
+"""Vehicle, model and planner parameters, with the paper's defaults (DESIGN §2-§3).
+
+One place for every default; the mission file (`w2l_mission.config`) overrides them field by field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+PLANNERS = ("cc-pomcp", "pomcp", "m1", "m2", "m3")
+ONLINE_PLANNERS = ("cc-pomcp", "pomcp")
+STATIC_PLANNERS = {"m1": 1, "m2": 2, "m3": 3}  # move k times, then localize
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    speed_m_s: float = 1.0            # transit speed over ground
+    transit_depth_m: float = 10.0     # depth of the underwater legs
+    gps_fix_hold_s: float = 60.0      # time on the surface for one GPS fix
+    surface_time_s: float = 60.0      # ascent + descent for one surfacing, on top of the hold
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    p_move_ok: float = 0.94           # advance exactly one cell
+    p_overshoot: float = 0.03         # advance two cells
+    p_undershoot: float = 0.03        # stay in the cell
+    reinvigoration: float = 0.05      # fraction of resampled particles moved one cell at random
+    gps_noise_m: float = 0.0          # standard deviation of a fix; 0 = the fix is the true cell
+    max_steps: int = 0                # 0 = 4 x path length + 50, a bound on a run that goes round in circles
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    name: str = "cc-pomcp"
+    r_goal: float = 100.0
+    r_localize: float = -3.0
+    r_fail: float = -100.0
+    r_move: float = 0.0
+    particles: int = 1000
+    alpha: float = 0.001              # lambda step size (alpha_n)
+    gamma: float = 0.9
+    kappa: float = 200.0              # UCB exploration constant
+    depth: int = 8
+    simulations: int = 2000
+    c_hat: float = 0.10               # cost budget: probability of failure
+    nu: float = 1.0                   # root mixture tolerance
+    tau: float = 0.0                  # Slater margin for lambda_max; 0 = use c_hat
+    lambda_init: float = 0.0
+
+
+PAPER_PLANNER_PARAMS = {
+    "cc-pomcp": PlannerParams(),
+    "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, gamma=0.999,
+                           kappa=150.0, c_hat=float("inf")),
+}
+
+
+def paper_params(planner: str) -> PlannerParams:
+    """The paper's parameters for an online planner; static planners share CC-POMCP's rewards."""
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    base = PAPER_PLANNER_PARAMS.get(planner, PAPER_PLANNER_PARAMS["cc-pomcp"])
+    return replace(base, name=planner)
+
+
+def field_names(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
