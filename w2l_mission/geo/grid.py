@@ -78,12 +78,16 @@ class GridMap:
     # --- cell <-> projected coordinates ---------------------------------------------------------------
     def cell_to_xy(self, row, col):
         """Projected (x, y) of the centre of cell (row, col); arrays broadcast."""
-        x, y = self.transform * (np.asarray(col, dtype=float) + 0.5, np.asarray(row, dtype=float) + 0.5)
-        return x, y
+        t = self.transform
+        col = np.asarray(col, dtype=float) + 0.5
+        row = np.asarray(row, dtype=float) + 0.5
+        return t.a * col + t.b * row + t.c, t.d * col + t.e * row + t.f
 
     def xy_to_cell(self, x, y):
         """The (row, col) of the cell containing projected (x, y); may lie outside the grid."""
-        col, row = ~self.transform * (np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        t = ~self.transform
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        col, row = t.a * x + t.b * y + t.c, t.d * x + t.e * y + t.f
         return np.floor(row).astype(np.int64), np.floor(col).astype(np.int64)
 
     # --- cell <-> lon/lat -----------------------------------------------------------------------------
