@@ -1,0 +1,454 @@
+"""The mission file: TOML in, a validated, frozen `Mission` out (DESIGN §1, §9).
+
+Every value is checked here, once, with its unit, so the stages after this one can trust what they get.
+Unknown keys are refused with the list of allowed ones: a misspelt `cel_size_m` must not quietly fall back
+to a default. Every error names the mission file, the field (as a dotted TOML path), the bad value and what
+is allowed.
+
+A mission is either a real map (`[map] land = [...]`, `no_surface = [...]`, start and goal in lon/lat) or
+one of the study's synthetic grids (`[map] ascii = "envs/x.txt"`, start and goal marked S and G in the
+file). Layer paths are relative to the mission file.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+from pyproj import CRS
+from pyproj.exceptions import CRSError
+
+from w2l_mission.errors import W2LError, input_error
+from w2l_mission.params import (
+    PLANNERS,
+    ModelParams,
+    PlannerParams,
+    VehicleParams,
+    paper_params,
+)
+
+# Defaults of the mission-level fields (metres unless the name says otherwise).
+DEFAULT_CELL_SIZE_M = 50.0
+DEFAULT_SYNTHETIC_CELL_SIZE_M = 1.0   # the study's grids have no place on Earth: one unit per cell
+DEFAULT_CLEARANCE_M = 0.0
+DEFAULT_SNAP_MAX_M = 250.0
+DEFAULT_MARGIN_M = 1000.0
+# 4 M cells is a 2,000 x 2,000 grid: 100 km square at 50 m, far more than an AUV mission needs, and
+# small enough that the planner's per-cell arrays stay well under a gigabyte.
+DEFAULT_MAX_CELLS = 4_000_000
+
+TOP_KEYS = ("name", "start", "goal", "crs", "bounds", "margin_m", "cell_size_m", "clearance_m", "snap_max_m",
+            "max_cells", "map", "vehicle", "model", "planner")
+MAP_KEYS = ("land", "no_surface", "path", "ascii")
+LAYER_TABLE_KEYS = ("path", "layer", "crs")
+PROBABILITY_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class LayerRef:
+    """One map layer named in the mission file.
+
+    `path` is absolute (resolved against the mission file's folder); `layer` picks one layer of a
+    multi-layer file (GeoPackage); `crs` states the CRS of data that carries none (a Shapefile without its
+    .prj); `field` is where in the mission file it was given, for error messages (e.g. `map.land[1]`).
+    """
+
+    path: Path
+    layer: str | None = None
+    crs: str | None = None
+    field: str = ""
+    mission: str = ""   # the mission file as shown to the user
+
+    @property
+    def where(self) -> str:
+        """`map.land[1] in missions/x.toml`: the field, for messages."""
+        return f"{self.field} in {self.mission}" if self.mission else self.field
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated mission file.
+
+    Real maps: `start`/`goal` are (lon, lat) in degrees, `crs` the metric CRS of the grid (default: the UTM
+    zone of the mission's centre), `bounds` (lon_min, lat_min, lon_max, lat_max) or else `margin_m` around
+    start and goal. Synthetic maps: `ascii` is set, `start`/`goal`/`bounds`/`crs` are None and the map file
+    marks start and goal. `planners` maps each planner name of `params.PLANNERS` to its parameters.
+    """
+
+    name: str
+    source: Path | None
+    start: tuple[float, float] | None
+    goal: tuple[float, float] | None
+    land: tuple[LayerRef, ...]
+    no_surface: tuple[LayerRef, ...]
+    path: LayerRef | None
+    ascii: Path | None
+    bounds: tuple[float, float, float, float] | None
+    margin_m: float | None
+    crs: str | None
+    cell_size_m: float
+    clearance_m: float
+    snap_max_m: float
+    max_cells: int
+    vehicle: VehicleParams
+    model: ModelParams
+    planners: Mapping[str, PlannerParams]
+
+    @property
+    def synthetic(self) -> bool:
+        return self.ascii is not None
+
+
+def display_path(path: str | Path | None) -> str:
+    """`path` relative to the working folder when under it: shorter, and what the user typed ('' for None)."""
+    if path is None:
+        return ""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+# --- small validators ---------------------------------------------------------------------------------
+
+
+class _Checker:
+    """Validates values from one mission file; every error it raises names that file."""
+
+    def __init__(self, source: Path | None):
+        self.source = source
+
+    def error(self, field: str, message: str) -> W2LError:
+        return input_error(display_path(self.source) if self.source else None, field, message)
+
+    def keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                field = f"{where}.{key}" if where else key
+                raise self.error(field, f"unknown key{hint}; allowed keys here: {', '.join(allowed)}")
+
+    def table(self, value: Any, field: str) -> Mapping[str, Any]:
+        if not isinstance(value, dict):
+            raise self.error(field, f"must be a table ([{field}]), got {_show(value)}")
+        return value
+
+    def number(self, value: Any, field: str, unit: str = "", *, minimum: float | None = None,
+               maximum: float | None = None, min_open: bool = False, max_open: bool = False,
+               allow_inf: bool = False) -> float:
+        allowed = " ".join(t for t in (_range_text(minimum, maximum, min_open, max_open), unit) if t)
+        allowed_text = f" {allowed}" if allowed else ""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(field, f"must be a number{allowed_text}, got {_show(value)}")
+        value = float(value)
+        if math.isnan(value) or (math.isinf(value) and not allow_inf):
+            raise self.error(field, f"must be a finite number{allowed_text}, got {value}")
+        too_low = minimum is not None and (value <= minimum if min_open else value < minimum)
+        too_high = maximum is not None and (value >= maximum if max_open else value > maximum)
+        if too_low or too_high:
+            raise self.error(field, f"must be{allowed_text}, got {_fmt(value)}")
+        return value
+
+    def integer(self, value: Any, field: str, *, minimum: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(field, f"must be a whole number >= {minimum}, got {_show(value)}")  # 10.0 too: a count
+        if minimum is not None and value < minimum:
+            raise self.error(field, f"must be a whole number >= {minimum}, got {value}")
+        return int(value)
+
+    def string(self, value: Any, field: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise self.error(field, f"must be a non-empty string, got {_show(value)}")
+        return value
+
+    def lonlat(self, value: Any, field: str) -> tuple[float, float]:
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.error(field, f"must be [lon, lat] in degrees, got {_show(value)}")
+        lon = self.number(value[0], f"{field}[0] (lon)", "degrees", minimum=-180, maximum=180)
+        lat = self.number(value[1], f"{field}[1] (lat)", "degrees", minimum=-90, maximum=90)
+        return lon, lat
+
+
+def _range_text(minimum, maximum, min_open, max_open) -> str:
+    if minimum is not None and maximum is not None:
+        return f"in {'(' if min_open else '['}{_fmt(minimum)}, {_fmt(maximum)}{')' if max_open else ']'}"
+    if minimum is not None:
+        return f"{'>' if min_open else '>='} {_fmt(minimum)}"
+    if maximum is not None:
+        return f"{'<' if max_open else '<='} {_fmt(maximum)}"
+    return ""
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# --- parameter tables -> dataclasses ------------------------------------------------------------------
+
+# (unit, kind, bounds) for every parameter. kind "int" or "float"; bounds as keyword arguments of
+# `_Checker.number`/`integer`. Kept beside the dataclasses' field lists so a new parameter without a rule
+# is caught by the test suite rather than silently unvalidated.
+VEHICLE_RULES: dict[str, tuple[str, str, dict]] = {
+    "speed_m_s": ("m/s", "float", {"minimum": 0, "min_open": True}),
+    "transit_depth_m": ("m", "float", {"minimum": 0}),
+    "gps_fix_hold_s": ("s", "float", {"minimum": 0}),
+    "surface_time_s": ("s", "float", {"minimum": 0}),
+}
+MODEL_RULES: dict[str, tuple[str, str, dict]] = {
+    "p_move_ok": ("(probability)", "float", {"minimum": 0, "maximum": 1}),
+    "p_overshoot": ("(probability)", "float", {"minimum": 0, "maximum": 1}),
+    "p_undershoot": ("(probability)", "float", {"minimum": 0, "maximum": 1}),
+    "reinvigoration": ("(fraction of particles)", "float", {"minimum": 0, "maximum": 1}),
+    "gps_noise_m": ("m", "float", {"minimum": 0}),
+    "max_steps": ("steps (0 = automatic)", "int", {"minimum": 0}),
+}
+PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
+    "r_goal": ("(reward)", "float", {}),
+    "r_localize": ("(reward)", "float", {}),
+    "r_fail": ("(reward)", "float", {}),
+    "r_move": ("(reward)", "float", {}),
+    "particles": ("", "int", {"minimum": 1}),
+    "alpha": ("(lambda step size)", "float", {"minimum": 0}),
+    "gamma": ("(discount)", "float", {"minimum": 0, "maximum": 1, "min_open": True}),
+    "kappa": ("(exploration constant)", "float", {"minimum": 0}),
+    "depth": ("(tree depth)", "int", {"minimum": 1}),
+    "simulations": ("(per decision)", "int", {"minimum": 1}),
+    # POMCP's paper value is inf (no constraint); TOML writes it `inf`.
+    "c_hat": ("(probability of failure)", "float", {"minimum": 0, "allow_inf": True}),
+    "nu": ("(root tolerance)", "float", {"minimum": 0}),
+    "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
+    "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
+}
+
+
+def _apply(check: _Checker, base, table: Mapping[str, Any], rules: dict, where: str, extra_keys=()):
+    """`base` with the fields of `table` replaced, each validated by its rule."""
+    check.keys(table, tuple(rules) + tuple(extra_keys), where)
+    changes = {}
+    for key, value in table.items():
+        if key in extra_keys:
+            continue
+        unit, kind, bounds = rules[key]
+        field = f"{where}.{key}"
+        if kind == "int":
+            changes[key] = check.integer(value, field, **bounds)
+        else:
+            changes[key] = check.number(value, field, unit, **bounds)
+    return replace(base, **changes)
+
+
+def _model(check: _Checker, table: Mapping[str, Any]) -> ModelParams:
+    model = _apply(check, ModelParams(), table, MODEL_RULES, "model")
+    total = model.p_move_ok + model.p_overshoot + model.p_undershoot
+    if abs(total - 1.0) > PROBABILITY_TOLERANCE:
+        raise check.error(
+            "model.p_move_ok + p_overshoot + p_undershoot",
+            f"the three motion probabilities must sum to 1, got {model.p_move_ok:g} + {model.p_overshoot:g} "
+            f"+ {model.p_undershoot:g} = {total:g}",
+        )
+    return model
+
+
+def _planners(check: _Checker, table: Mapping[str, Any]) -> dict[str, PlannerParams]:
+    """`[planner]` overrides for every planner, then `[planner.<name>]` for one."""
+    check.keys(table, tuple(PLANNER_RULES) + PLANNERS, "planner")
+    common = {k: v for k, v in table.items() if k not in PLANNERS}
+    result = {}
+    for name in PLANNERS:
+        params = _apply(check, paper_params(name), common, PLANNER_RULES, "planner")
+        own = table.get(name, {})
+        own = check.table(own, f"planner.{name}")
+        params = _apply(check, params, own, PLANNER_RULES, f"planner.{name}")
+        result[name] = params
+    return result
+
+
+# --- map section ----------------------------------------------------------------------------------------
+
+
+def _layer(check: _Checker, entry: Any, field: str, folder: Path) -> LayerRef:
+    if isinstance(entry, str):
+        path, layer, crs = check.string(entry, field), None, None
+    elif isinstance(entry, dict):
+        check.keys(entry, LAYER_TABLE_KEYS, field)
+        if "path" not in entry:
+            raise check.error(field, "a layer table needs path = \"file\" (and optionally layer, crs)")
+        path = check.string(entry["path"], f"{field}.path")
+        layer = check.string(entry["layer"], f"{field}.layer") if "layer" in entry else None
+        crs = _crs(check, entry["crs"], f"{field}.crs", projected=False) if "crs" in entry else None
+    else:
+        raise check.error(field, f"must be a file path or a table {{path = ..., layer = ...}}, got {_show(entry)}")
+    return LayerRef(path=(folder / path).resolve(), layer=layer, crs=crs, field=field,
+                    mission=display_path(check.source))
+
+
+def _layers(check: _Checker, value: Any, field: str, folder: Path) -> tuple[LayerRef, ...]:
+    if isinstance(value, (str, dict)):
+        value = [value]  # one layer may be given without the list brackets
+    if not isinstance(value, list):
+        raise check.error(field, f"must be a list of layer files, got {_show(value)}")
+    return tuple(_layer(check, entry, f"{field}[{i}]", folder) for i, entry in enumerate(value))
+
+
+def _crs(check: _Checker, value: Any, field: str, *, projected: bool) -> str:
+    text = check.string(value, field)
+    try:
+        crs = CRS.from_user_input(text)
+    except CRSError:
+        raise check.error(field, f"{text!r} is not a CRS pyproj knows; give e.g. \"EPSG:32620\"") from None
+    if projected:
+        unit = crs.axis_info[0].unit_name if crs.axis_info else ""
+        if not crs.is_projected or unit not in ("metre", "meter"):
+            raise check.error(field, f"{text!r} is not a projected CRS in metres (cells are metres); "
+                                     "give e.g. a UTM zone such as \"EPSG:32620\", or leave crs out")
+    return text
+
+
+def utm_crs(lon: float, lat: float) -> str:
+    """The WGS 84 UTM zone containing (lon, lat), e.g. EPSG:32620 for St. Thomas.
+
+    The plain 6-degree zones: the Norway/Svalbard exceptions only matter for which zone is 'official', and
+    any neighbouring zone is an accurate metric CRS over an AUV mission's few kilometres.
+    """
+    zone = min(int((lon + 180.0) // 6.0) + 1, 60)
+    return f"EPSG:{(32600 if lat >= 0 else 32700) + zone}"
+
+
+def _bounds(check: _Checker, value: Any) -> tuple[float, float, float, float]:
+    if not isinstance(value, list) or len(value) != 4:
+        raise check.error("bounds", f"must be [lon_min, lat_min, lon_max, lat_max] in degrees, got {_show(value)}")
+    names = ("lon_min", "lat_min", "lon_max", "lat_max")
+    out = []
+    for i, (name, v) in enumerate(zip(names, value)):
+        limit = 180 if name.startswith("lon") else 90
+        out.append(check.number(v, f"bounds[{i}] ({name})", "degrees", minimum=-limit, maximum=limit))
+    lon_min, lat_min, lon_max, lat_max = out
+    if lon_min >= lon_max or lat_min >= lat_max:
+        raise check.error("bounds", f"needs lon_min < lon_max and lat_min < lat_max, got {_show(value)}")
+    return lon_min, lat_min, lon_max, lat_max
+
+
+# --- the mission ----------------------------------------------------------------------------------------
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file; raise `W2LError` naming the file and field on any mistake."""
+    path = Path(path)
+    if not path.exists():
+        raise input_error(path, None, "mission file not found; give the path of a mission .toml file")
+    if path.is_dir():
+        raise input_error(path, None, "is a folder; give the path of a mission .toml file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise input_error(path, None, f"cannot read the mission file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise input_error(path, None, f"not valid TOML ({exc})") from None
+    return mission_from_dict(data, source=path.resolve(), folder=path.resolve().parent)
+
+
+def mission_from_dict(data: Mapping[str, Any], *, source: Path | None = None,
+                      folder: Path | None = None) -> Mission:
+    """Validate a mission given as a dict (the parsed TOML); `folder` anchors relative layer paths."""
+    check = _Checker(source)
+    folder = folder or Path.cwd()
+    check.keys(data, TOP_KEYS, "")
+
+    if "map" not in data:
+        raise check.error("map", "missing; add a [map] table with land = [...] (and no_surface = [...]) "
+                                 "or ascii = \"file.txt\"")
+    map_table = check.table(data["map"], "map")
+    check.keys(map_table, MAP_KEYS, "map")
+    default_name = source.stem if source is not None else "mission"
+    name = check.string(data.get("name", default_name), "name")
+
+    common = dict(
+        name=name,
+        source=source,
+        vehicle=_apply(check, VehicleParams(), check.table(data.get("vehicle", {}), "vehicle"), VEHICLE_RULES,
+                       "vehicle"),
+        model=_model(check, check.table(data.get("model", {}), "model")),
+        planners=MappingProxyType(_planners(check, check.table(data.get("planner", {}), "planner"))),
+        clearance_m=check.number(data.get("clearance_m", DEFAULT_CLEARANCE_M), "clearance_m", "m", minimum=0),
+        max_cells=check.integer(data.get("max_cells", DEFAULT_MAX_CELLS), "max_cells", minimum=1),
+    )
+
+    if "ascii" in map_table:
+        return _synthetic_mission(check, data, map_table, folder, common)
+    return _real_mission(check, data, map_table, folder, common)
+
+
+def _synthetic_mission(check, data, map_table, folder, common) -> Mission:
+    for key in ("land", "no_surface", "path"):
+        if key in map_table:
+            raise check.error(f"map.{key}", "cannot be combined with map.ascii (the ASCII map holds all classes)")
+    for key in ("start", "goal", "bounds", "margin_m", "crs", "snap_max_m"):
+        if key in data:
+            raise check.error(key, "does not apply to an ASCII map: it has no place on Earth and marks its "
+                                   "start and goal with S and G; remove this key")
+    ascii_path = (folder / check.string(map_table["ascii"], "map.ascii")).resolve()
+    cell_size = check.number(data.get("cell_size_m", DEFAULT_SYNTHETIC_CELL_SIZE_M), "cell_size_m", "m",
+                             minimum=0, min_open=True)
+    return Mission(start=None, goal=None, land=(), no_surface=(), path=None, ascii=ascii_path, bounds=None,
+                   margin_m=None, crs=None, cell_size_m=cell_size, snap_max_m=0.0, **common)
+
+
+def _real_mission(check, data, map_table, folder, common) -> Mission:
+    for key in ("start", "goal"):
+        if key not in data:
+            raise check.error(key, f"missing; give {key} = [lon, lat] in degrees")
+    start = check.lonlat(data["start"], "start")
+    goal = check.lonlat(data["goal"], "goal")
+    if "land" not in map_table and "no_surface" not in map_table:
+        raise check.error("map", "names no layer; give land = [\"coast.geojson\", ...] and/or no_surface = [...]")
+    land = _layers(check, map_table.get("land", []), "map.land", folder)
+    no_surface = _layers(check, map_table.get("no_surface", []), "map.no_surface", folder)
+    route = _layer(check, map_table["path"], "map.path", folder) if "path" in map_table else None
+
+    if "bounds" in data and "margin_m" in data:
+        raise check.error("bounds", "give either bounds or margin_m, not both")
+    bounds = _bounds(check, data["bounds"]) if "bounds" in data else None
+    margin = None
+    if bounds is None:
+        margin = check.number(data.get("margin_m", DEFAULT_MARGIN_M), "margin_m", "m", minimum=0)
+    else:
+        lon_min, lat_min, lon_max, lat_max = bounds
+        for key, (lon, lat) in (("start", start), ("goal", goal)):
+            if not (lon_min <= lon <= lon_max and lat_min <= lat <= lat_max):
+                raise check.error(key, f"[{lon:g}, {lat:g}] lies outside bounds {list(bounds)}; widen the bounds")
+
+    if "crs" in data:
+        crs = _crs(check, data["crs"], "crs", projected=True)
+    else:
+        if bounds is not None:
+            centre = ((bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2)
+        else:
+            centre = ((start[0] + goal[0]) / 2, (start[1] + goal[1]) / 2)
+        crs = utm_crs(*centre)
+
+    cell_size = check.number(data.get("cell_size_m", DEFAULT_CELL_SIZE_M), "cell_size_m", "m",
+                             minimum=0, min_open=True)
+    snap_max = check.number(data.get("snap_max_m", DEFAULT_SNAP_MAX_M), "snap_max_m", "m", minimum=0)
+    return Mission(start=start, goal=goal, land=land, no_surface=no_surface, path=route, ascii=None,
+                   bounds=bounds, margin_m=margin, crs=crs, cell_size_m=cell_size, snap_max_m=snap_max, **common)
+
+
+def rules_cover_params() -> bool:
+    """True when every parameter dataclass field has a validation rule (checked by the tests)."""
+    vehicle = {f.name for f in fields(VehicleParams)} == set(VEHICLE_RULES)
+    model = {f.name for f in fields(ModelParams)} == set(MODEL_RULES)
+    planner = {f.name for f in fields(PlannerParams)} - {"name"} == set(PLANNER_RULES)
+    return vehicle and model and planner
