@@ -1,0 +1,116 @@
+"""`w2l run MISSION`: simulate one run of a planner along a mission (the paper's Algorithm 1).
+
+Prints a summary (outcome, steps, where it surfaced, the cumulative collision percentage against the
+budget, planning time), or with `--json` the whole run record as JSON on stdout. The planner's parameters
+are the mission's (the paper's where the mission sets none), overridden by the options given here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import replace
+
+from w2l_mission.errors import input_error
+from w2l_mission.params import ONLINE_PLANNERS, PLANNERS
+
+
+def register(subparsers, help_text: str) -> None:
+    parser = subparsers.add_parser("run", help=help_text, description=help_text + ".")
+    parser.add_argument("mission", metavar="MISSION",
+                        help="mission .toml file, or a built-in mission: stt, training, training-nolanes, tunnel")
+    parser.add_argument("--planner", default="cc-pomcp", metavar="{" + ",".join(PLANNERS) + "}",
+                        help="high-level planner (default cc-pomcp)")
+    parser.add_argument("--seed", default="0", help="random seed of the run (default 0): same seed, same run")
+    parser.add_argument("--simulations", default=None, help="tree-search simulations per decision")
+    parser.add_argument("--particles", default=None, help="belief particles (and root particles of the search)")
+    parser.add_argument("--depth", default=None, help="tree-search depth")
+    parser.add_argument("--c-hat", dest="c_hat", default=None, type=str,
+                        help="CC-POMCP's failure-probability budget, e.g. 0.1")
+    parser.add_argument("--max-steps", dest="max_steps", default=None,
+                        help="stop a run after this many steps (default: 4 x path length + 50)")
+    parser.add_argument("--json", action="store_true", help="print the run record as JSON instead of a summary")
+    parser.set_defaults(handler=handle)
+
+
+def _whole(args, name: str, minimum: int):
+    text = getattr(args, name)
+    if text is None:
+        return None
+    option = "--" + name.replace("_", "-")
+    try:
+        value = int(text)
+    except ValueError:
+        raise input_error(option, None, f"expected a whole number, got {text!r}") from None
+    if value < minimum:
+        raise input_error(option, None, f"must be >= {minimum}, got {value}")
+    return value
+
+
+def overridden_params(scenario, args):
+    """The planner's parameters: the mission's, then the command-line overrides, checked."""
+    from w2l_mission.sim.run import resolve_params
+
+    if args.planner not in PLANNERS:
+        raise input_error("--planner", None, f"unknown planner {args.planner!r}; choose one of {', '.join(PLANNERS)}")
+    base = (scenario.planners or {}).get(args.planner)
+    params = resolve_params(args.planner, base, source="--planner")
+    changes = {}
+    for name, minimum in (("simulations", 1), ("particles", 1), ("depth", 1)):
+        value = _whole(args, name, minimum)
+        if value is not None:
+            changes[name] = value
+    if args.c_hat is not None:
+        try:
+            c_hat = float(args.c_hat)
+        except ValueError:
+            raise input_error("--c-hat", None, f"expected a number, got {args.c_hat!r}") from None
+        if math.isnan(c_hat) or c_hat < 0:
+            raise input_error("--c-hat", None, f"must be >= 0 (a probability of failure), got {args.c_hat}")
+        changes["c_hat"] = c_hat
+    return resolve_params(args.planner, replace(params, **changes), source="planner") if changes else params
+
+
+def summary(record, params) -> list[str]:
+    lines = [f"{record.planner} on {record.scenario or 'mission'} (seed {record.seed}): {record.outcome}"
+             + (f" ({record.failure_cause})" if record.failure_cause else "")
+             + f" after {record.steps} steps, {record.localizations} localizations"]
+    surfaced = record.localize_cells
+    if len(surfaced):
+        cells = ", ".join(f"({r},{c})" for r, c in surfaced[:12].tolist())
+        lines.append(f"surfaced at {cells}" + (" ..." if len(surfaced) > 12 else ""))
+    budget = f" (budget {100 * params.c_hat:g} %)" if math.isfinite(params.c_hat) and record.planner == "cc-pomcp" else ""
+    lines.append(f"cumulative collision percentage {record.cumulative_collision_pct:.1f} %{budget}; "
+                 f"return {record.total_return:g}")
+    if record.planner in ONLINE_PLANNERS and record.planning_time_s:
+        times = sorted(record.planning_time_s)
+        median = times[len(times) // 2]
+        lines.append(f"planning {1000 * median:.2f} ms per decision (median), {1000 * times[-1]:.2f} ms max; "
+                     f"{params.simulations} simulations, {params.particles} particles, depth {params.depth}")
+    if record.deprived_steps:
+        lines.append(f"note: every particle failed at step(s) {record.deprived_steps[:10]}; the belief was reset "
+                     "to the dead-reckoned cell")
+    return lines
+
+
+def handle(args) -> int:
+    from w2l_mission.scenario import load_scenario, resolve_mission
+    from w2l_mission.sim.run import run_scenario
+
+    seed = _whole(args, "seed", 0)
+    max_steps = _whole(args, "max_steps", 1)
+    if args.planner not in PLANNERS:
+        raise input_error("--planner", None, f"unknown planner {args.planner!r}; choose one of {', '.join(PLANNERS)}")
+    scenario = load_scenario(resolve_mission(args.mission))
+    for note in scenario.notes:
+        print(f"note: {note}", file=sys.stderr)
+    params = overridden_params(scenario, args)
+    record = run_scenario(scenario, args.planner, seed=seed, params=params, max_steps=max_steps)
+    if args.json:
+        json.dump(record.to_json(), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        for line in summary(record, params):
+            print(line)
+    return 0

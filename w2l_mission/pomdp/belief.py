@@ -1,0 +1,119 @@
+"""The vehicle's belief: a particle filter over the true cell (DESIGN §2).
+
+Particles are an (N, 2) int64 array of (row, col); the dead-reckoned cell is one value shared by all of them
+(it is a function of the action history), kept in the vehicle's state. Draws come from numba's stream, which
+`w2l_mission.sim.run` seeds once per run.
+
+After a move every particle is propagated with the same command through the model's own transition, so the
+filter and the planner agree on the physics. Particles that fail are removed and counted (their fraction is
+the step's "failed-particle fraction" of DESIGN §6); particles that reach the goal are removed too, because
+the vehicle is still running and so has not arrived. The survivors are kept and topped up to N by copying
+random survivors, then each particle is moved one cell in a random direction with probability
+`reinvigoration` (onto a navigable non-goal cell only), which keeps the cloud from collapsing onto a few
+cells. If nothing survives, the belief is reset to the dead-reckoned cell and the caller records it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from w2l_mission.geo.grid import LAND
+from w2l_mission.pomdp.model import (
+    ACTIVE, DC, DR, FAILED, FIXED, GOAL, MI_GOAL_C, MI_GOAL_R, MOVE, STATE_DIM, STATUS, STEPS_NB, TC, TR,
+    cell_class, transition,
+)
+
+
+def initial_belief(start, n_particles: int) -> np.ndarray:
+    """All particles at the start cell."""
+    cells = np.empty((n_particles, 2), np.int64)
+    cells[:, 0], cells[:, 1] = start[0], start[1]
+    return cells
+
+
+@njit(cache=True, nogil=True)
+def _reinvigorate(cells, fraction, mi):
+    if fraction <= 0.0:
+        return
+    for i in range(cells.shape[0]):
+        if np.random.random() < fraction:
+            k = np.random.randint(4)
+            r, c = cells[i, 0] + STEPS_NB[k, 0], cells[i, 1] + STEPS_NB[k, 1]
+            cls = cell_class(mi, r, c)
+            if cls >= 0 and cls != LAND and not (r == mi[MI_GOAL_R] and c == mi[MI_GOAL_C]):
+                cells[i, 0], cells[i, 1] = r, c
+
+
+@njit(cache=True, nogil=True)
+def belief_move(cells, dr_row, dr_col, mi, mf, reinvigoration):
+    """Propagate the belief through one move from dead-reckoned cell (dr_row, dr_col), in place.
+
+    Returns (failed, reached_goal, deprived): the number of particles that failed and that reached the
+    goal, and whether none survived (the belief is then reset to the new dead-reckoned cell).
+    """
+    n = cells.shape[0]
+    state = np.empty(STATE_DIM, np.int64)
+    survivors = np.empty((n, 2), np.int64)
+    n_survivors = 0
+    failed = 0
+    reached = 0
+    new_dr_row, new_dr_col = dr_row, dr_col
+    for i in range(n):
+        state[TR], state[TC], state[DR], state[DC] = cells[i, 0], cells[i, 1], dr_row, dr_col
+        state[STATUS], state[FIXED] = ACTIVE, 0
+        transition(state, MOVE, np.random.random(), 0.0, 0.0, mi, mf)
+        new_dr_row, new_dr_col = state[DR], state[DC]
+        if state[STATUS] == FAILED:
+            failed += 1
+        elif state[STATUS] == GOAL:
+            reached += 1
+        else:
+            survivors[n_survivors, 0], survivors[n_survivors, 1] = state[TR], state[TC]
+            n_survivors += 1
+    if n_survivors == 0:
+        for i in range(n):
+            cells[i, 0], cells[i, 1] = new_dr_row, new_dr_col
+        return failed, reached, True
+    for i in range(n_survivors):
+        cells[i, 0], cells[i, 1] = survivors[i, 0], survivors[i, 1]
+    for i in range(n_survivors, n):
+        k = np.random.randint(n_survivors)
+        cells[i, 0], cells[i, 1] = survivors[k, 0], survivors[k, 1]
+    _reinvigorate(cells, reinvigoration, mi)
+    return failed, reached, False
+
+
+@njit(cache=True, nogil=True)
+def belief_localize(cells, fix_row, fix_col, sigma_cells, mi):
+    """After a fix: every particle at the fixed cell, or spread around it by the GPS noise (in cells) onto
+    navigable cells when the noise is set."""
+    for i in range(cells.shape[0]):
+        r, c = fix_row, fix_col
+        if sigma_cells > 0.0:
+            rr = fix_row + np.int64(np.round(np.random.standard_normal() * sigma_cells))
+            cc = fix_col + np.int64(np.round(np.random.standard_normal() * sigma_cells))
+            cls = cell_class(mi, rr, cc)
+            if cls >= 0 and cls != LAND:
+                r, c = rr, cc
+        cells[i, 0], cells[i, 1] = r, c
+
+
+@njit(cache=True, nogil=True)
+def fraction_in_class(cells, cls, mi):
+    """The fraction of particles in cells of class `cls` (NO_SURFACE: the particles a surfacing would lose)."""
+    count = 0
+    for i in range(cells.shape[0]):
+        if cell_class(mi, cells[i, 0], cells[i, 1]) == cls:
+            count += 1
+    return count / cells.shape[0]
+
+
+@njit(cache=True, nogil=True)
+def root_states(cells, dr_row, dr_col, fixed, out):
+    """The search's root particles: each belief cell with the vehicle's dead-reckoned cell and fix flag."""
+    for i in range(cells.shape[0]):
+        out[i, TR], out[i, TC] = cells[i, 0], cells[i, 1]
+        out[i, DR], out[i, DC] = dr_row, dr_col
+        out[i, STATUS] = ACTIVE
+        out[i, FIXED] = fixed

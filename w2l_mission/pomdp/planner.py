@@ -1,0 +1,137 @@
+"""Planner objects over the compiled search: parameter checks, lambda and budget carried between real steps.
+
+A `Problem` bundles a compiled model (step / rollout / legal functions and their parameter arrays) with the
+reward range; `OnlinePlanner(problem, params)` is POMCP or CC-POMCP depending on `params.name`, and
+`decide(root_particles)` plans one real step, `observe(decision, cost)` updates the budget after it (CC-POMCP
+only, DESIGN §3). Every parameter is checked here, in Python, before anything reaches compiled code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from w2l_mission.errors import input_error
+from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, PlannerParams
+from w2l_mission.pomdp.search import search, update_c_hat
+
+
+@dataclass(frozen=True)
+class Problem:
+    step: object          # compiled with search.STEP_SIG
+    rollout: object       # compiled with search.ROLLOUT_SIG
+    legal: object         # compiled with search.LEGAL_SIG
+    mi: np.ndarray
+    mf: np.ndarray
+    n_actions: int
+    r_min: float          # smallest and largest one-step reward, for lambda_max
+    r_max: float
+
+
+def check_planner_params(params: PlannerParams, source: str = "planner") -> PlannerParams:
+    """Raise W2LError (one line, naming the field) for a parameter the planners cannot use."""
+
+    def bad(name: str, message: str):
+        return input_error(source, name, message)
+
+    if params.name not in PLANNERS:
+        raise bad("name", f"unknown planner {params.name!r}; choose one of {', '.join(PLANNERS)}")
+    for name in ("particles", "simulations", "depth"):
+        value = getattr(params, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise bad(name, f"must be a whole number >= 1, got {value!r}")
+    if not (isinstance(params.gamma, (int, float)) and 0.0 < params.gamma <= 1.0):
+        raise bad("gamma", f"must be in (0, 1], got {params.gamma!r}")
+    if not isinstance(params.c_hat, (int, float)) or math.isnan(params.c_hat) or params.c_hat < 0:
+        raise bad("c_hat", f"must be >= 0 (a probability of failure), got {params.c_hat!r}")
+    for name in ("kappa", "alpha", "nu", "tau", "lambda_init"):
+        value = getattr(params, name)
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise bad(name, f"must be a finite number >= 0, got {value!r}")
+    for name in ("r_goal", "r_localize", "r_fail", "r_move"):
+        value = getattr(params, name)
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise bad(name, f"must be a finite number, got {value!r}")
+    return params
+
+
+def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
+    """(R_max - R_min) / (tau (1 - gamma)), tau defaulting to c_hat (DESIGN §3); inf where that divides by 0.
+
+    With an infinite budget (POMCP's c_hat) lambda never needs to grow, so its bound is 0.
+    """
+    tau = params.tau if params.tau > 0 else params.c_hat
+    if math.isinf(tau):
+        return 0.0
+    denominator = tau * (1.0 - params.gamma)
+    if denominator <= 0:
+        return math.inf
+    return (r_max - r_min) / denominator
+
+
+@dataclass
+class Decision:
+    action: int
+    a_lo: int
+    a_hi: int
+    p_lo: float
+    lam: float            # lambda after this search
+    c_hat: float          # the budget this decision was planned under
+    nodes: int
+    root_n: np.ndarray = field(repr=False)
+    root_qr: np.ndarray = field(repr=False)
+    root_qc: np.ndarray = field(repr=False)
+
+    @property
+    def mixed(self) -> bool:
+        return 0.0 < self.p_lo < 1.0 and self.a_lo != self.a_hi
+
+    @property
+    def p_played(self) -> float:
+        if not self.mixed:
+            return 1.0
+        return self.p_lo if self.action == self.a_lo else 1.0 - self.p_lo
+
+    @property
+    def other(self) -> int:
+        return self.a_hi if self.action == self.a_lo else self.a_lo
+
+
+class OnlinePlanner:
+    """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next."""
+
+    def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner"):
+        check_planner_params(params, source)
+        if params.name not in ONLINE_PLANNERS:
+            raise input_error(source, "name", f"{params.name!r} is not an online planner")
+        self.problem = problem
+        self.params = params
+        self.constrained = params.name == "cc-pomcp"
+        self.lam = float(params.lambda_init) if self.constrained else 0.0
+        self.c_hat = float(params.c_hat)
+        self.lam_max = lambda_max(params, problem.r_min, problem.r_max) if self.constrained else 0.0
+        self._n = np.zeros(problem.n_actions, np.int64)
+        self._qr = np.zeros(problem.n_actions, np.float64)
+        self._qc = np.zeros(problem.n_actions, np.float64)
+
+    def decide(self, root_particles: np.ndarray) -> Decision:
+        p, pr = self.params, self.problem
+        particles = np.ascontiguousarray(root_particles, dtype=np.int64)
+        if particles.ndim != 2 or particles.shape[0] == 0:
+            raise ValueError("root particles must be a non-empty (N, state_dim) array")
+        action, a_lo, a_hi, p_lo, lam, nodes = search(
+            pr.step, pr.rollout, pr.legal, pr.mi, pr.mf, particles, pr.n_actions, int(p.simulations),
+            int(p.depth), float(p.gamma), float(p.kappa), self.constrained, self.lam, self.lam_max,
+            float(p.alpha), self.c_hat, float(p.nu), self._n, self._qr, self._qc)
+        self.lam = lam
+        return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
+                        self._n.copy(), self._qr.copy(), self._qc.copy())
+
+    def observe(self, decision: Decision, cost: float) -> None:
+        """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is)."""
+        if not self.constrained:
+            return
+        self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.gamma), decision.mixed,
+                                        decision.p_played, float(decision.root_qc[decision.other])))
