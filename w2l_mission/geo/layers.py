@@ -1,0 +1,233 @@
+"""Reading the mission's vector map layers (DESIGN §9: geo.layers): read, check, repair, reproject, clip.
+
+Formats: GeoJSON, Shapefile (also zipped), GeoPackage, KML/KMZ and FlatGeobuf, all through pyogrio (GDAL) and
+shapely; geopandas is not needed. Each layer has a role: `land` and `no_surface` are areas (polygons),
+`path` is the user's route (one line).
+
+What can go wrong in a user's file is an error naming the file and the mission field: missing or unreadable
+file, no features, no CRS where one is needed, points or lines where areas are needed. What can be fixed
+without guessing is fixed and reported as a note: invalid polygons (self-intersections, from digitizing
+by hand) are repaired with `shapely.make_valid`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyogrio
+import pyogrio.errors
+import shapely
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from w2l_mission.config import LayerRef, display_path
+from w2l_mission.errors import W2LError, input_error
+
+# Extensions pyogrio/GDAL read for us, by driver. `.zip` is a zipped Shapefile (GDAL's /vsizip/).
+FORMATS = {
+    ".geojson": "GeoJSON", ".json": "GeoJSON", ".shp": "Shapefile", ".zip": "zipped Shapefile",
+    ".gpkg": "GeoPackage", ".kml": "KML", ".kmz": "KMZ", ".fgb": "FlatGeobuf",
+}
+ROLE_LABELS = {"land": "land", "no_surface": "no-surface", "path": "path"}
+
+_POLYGONAL = {shapely.GeometryType.POLYGON, shapely.GeometryType.MULTIPOLYGON}
+_LINEAR = {shapely.GeometryType.LINESTRING, shapely.GeometryType.MULTILINESTRING}
+_PYOGRIO_ERRORS = (
+    pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, pyogrio.errors.GeometryError,
+    pyogrio.errors.FieldError, pyogrio.errors.FeatureError, pyogrio.errors.CRSError,
+)
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One area layer ready to rasterize: polygons in the grid's CRS, clipped to the grid, and what was done."""
+
+    ref: LayerRef
+    role: str
+    geometries: np.ndarray          # shapely (Multi)Polygons, object array
+    source_crs: str
+    features_read: int
+    notes: tuple[str, ...]
+
+
+def _error(ref: LayerRef, message: str) -> W2LError:
+    return input_error(display_path(ref.path), ref.where or None, message)
+
+
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
+
+
+def _check_file(ref: LayerRef) -> None:
+    path = ref.path
+    if not path.exists():
+        raise _error(ref, "layer file not found; check the path (it is relative to the mission file)")
+    if path.is_dir():
+        raise _error(ref, "is a folder; give the layer file itself (e.g. coast.shp or coast.gpkg)")
+    if path.suffix.lower() not in FORMATS:
+        kinds = ", ".join(f"{ext} ({name})" for ext, name in FORMATS.items())
+        raise _error(ref, f"unsupported file type {path.suffix or '(no extension)'!r}; supported: {kinds}")
+
+
+def _layer_name(ref: LayerRef) -> str | None:
+    """The layer to read: the one named in the mission, or the file's only layer."""
+    try:
+        layers = pyogrio.list_layers(ref.path)
+    except _PYOGRIO_ERRORS as exc:
+        raise _error(ref, f"cannot read the file as {FORMATS[ref.path.suffix.lower()]} ({_one_line(exc)})") from None
+    names = [str(name) for name, _ in layers]
+    if ref.layer is not None:
+        if ref.layer not in names:
+            raise _error(ref, f"has no layer {ref.layer!r}; its layers are: {', '.join(names) or '(none)'}")
+        return ref.layer
+    if not names:
+        raise _error(ref, "the file holds no layer")
+    if len(names) > 1:
+        raise _error(ref, f"holds {len(names)} layers ({', '.join(names)}); pick one with "
+                          f"{{path = \"{ref.path.name}\", layer = \"{names[0]}\"}}")
+    return None
+
+
+def _source_crs(ref: LayerRef, file_crs: str | None) -> CRS:
+    stated = CRS.from_user_input(ref.crs) if ref.crs else None
+    if file_crs is None:
+        if stated is None:
+            hint = " (its .prj file is missing)" if ref.path.suffix.lower() == ".shp" else ""
+            raise _error(ref, f"the layer has no CRS{hint}, so its coordinates cannot be placed on the grid; "
+                              f"add one to the file or give the layer as {{path = \"{ref.path.name}\", "
+                              "crs = \"EPSG:...\"}")
+        return stated
+    try:
+        crs = CRS.from_user_input(file_crs)
+    except CRSError:
+        raise _error(ref, f"the layer's CRS is not understood ({file_crs[:60]}...)") from None
+    if stated is not None and not crs.equals(stated, ignore_axis_order=True):
+        raise _error(ref, f"crs = {ref.crs!r} is given in the mission, but the file says {crs.to_string()}; "
+                          "remove crs from the mission (it is only for files without one)")
+    return crs
+
+
+def _read(ref: LayerRef, target_crs: CRS, clip_box: tuple[float, float, float, float] | None):
+    """(geometries, fids, source CRS, features in the file): the raw read, filtered to the grid's box."""
+    _check_file(ref)
+    layer = _layer_name(ref)
+    try:
+        info = pyogrio.read_info(ref.path, layer=layer, force_feature_count=True)
+    except _PYOGRIO_ERRORS as exc:
+        raise _error(ref, f"cannot read the layer ({_one_line(exc)})") from None
+    if info["features"] == 0:
+        raise _error(ref, "the layer has no features; give a layer with at least one geometry")
+    source_crs = _source_crs(ref, info["crs"])
+    bbox = None
+    if clip_box is not None:
+        # Read only features near the grid (a coastline layer may be the whole world); the grid box's image
+        # in the layer's CRS is curved, so densify its edges and pad it.
+        to_source = Transformer.from_crs(target_crs, source_crs, always_xy=True)
+        x0, y0, x1, y1 = to_source.transform_bounds(*clip_box, densify_pts=21)
+        pad_x, pad_y = 0.05 * (x1 - x0), 0.05 * (y1 - y0)
+        bbox = (x0 - pad_x, y0 - pad_y, x1 + pad_x, y1 + pad_y)
+    try:
+        _, fids, wkb, _ = pyogrio.raw.read(ref.path, layer=layer, columns=[], force_2d=True, bbox=bbox,
+                                           return_fids=True)
+        geometries = shapely.from_wkb(wkb)
+    except (*_PYOGRIO_ERRORS, shapely.errors.GEOSException) as exc:
+        raise _error(ref, f"cannot read the layer's features ({_one_line(exc)})") from None
+    return geometries, np.asarray(fids), source_crs, int(info["features"]), bbox
+
+
+def _type_name(geometry) -> str:
+    return geometry.geom_type if geometry is not None else "empty geometry"
+
+
+def _polygonal_part(geometry):
+    """The polygons of a geometry (collection), or None: what an area layer keeps of a repaired feature."""
+    if geometry is None or geometry.is_empty:
+        return None
+    if shapely.get_type_id(geometry) in _POLYGONAL:
+        return geometry
+    parts = [p for p in shapely.get_parts(geometry) if shapely.get_type_id(p) in _POLYGONAL]
+    return shapely.union_all(parts) if parts else None
+
+
+def _reproject(ref: LayerRef, geometries: np.ndarray, source_crs: CRS, target_crs: CRS) -> np.ndarray:
+    if source_crs.equals(target_crs, ignore_axis_order=True):
+        return geometries
+    transformer = Transformer.from_crs(source_crs, target_crs, always_xy=True)
+    out = shapely.transform(geometries, lambda x, y: transformer.transform(x, y), interleaved=False)
+    coords = shapely.get_coordinates(out)
+    if len(coords) and not np.isfinite(coords).all():
+        raise _error(ref, f"some coordinates cannot be projected from {source_crs.to_string()} to "
+                          f"{target_crs.to_string()}; check the layer's CRS (lon/lat swapped?)")
+    return out
+
+
+def read_area_layer(ref: LayerRef, role: str, target_crs, clip_box=None) -> Layer:
+    """Read an area layer (`land` or `no_surface`) as valid polygons in `target_crs`, clipped to `clip_box`.
+
+    `clip_box` is (x_min, y_min, x_max, y_max) in `target_crs` (the grid's extent), or None for no clip.
+    """
+    if role not in ("land", "no_surface"):
+        raise ValueError(f"not an area role: {role}")
+    target_crs = CRS.from_user_input(target_crs)
+    label = ROLE_LABELS[role]
+    geometries, fids, source_crs, total, _ = _read(ref, target_crs, clip_box)
+    notes: list[str] = []
+    where = f"{display_path(ref.path)} ({ref.where})" if ref.where else display_path(ref.path)
+
+    present = np.array([g is not None and not g.is_empty for g in geometries], dtype=bool)
+    if (~present).any():
+        notes.append(f"{where}: skipped {int((~present).sum())} feature(s) without geometry")
+    geometries, fids = geometries[present], fids[present]
+
+    # Areas only: a point or a line has no inside to rasterize, and guessing a buffer would be silent.
+    for geometry, fid in zip(geometries, fids):
+        type_id = shapely.get_type_id(geometry)
+        kinds = {type_id} if type_id != shapely.GeometryType.GEOMETRYCOLLECTION else {
+            shapely.get_type_id(p) for p in shapely.get_parts(geometry)}
+        if not kinds <= _POLYGONAL:
+            raise _error(ref, f"feature {fid} is a {_type_name(geometry)}, but a {label} layer needs areas "
+                              "(Polygon or MultiPolygon); buffer points or lines into polygons first")
+
+    invalid = ~shapely.is_valid(geometries)
+    if invalid.any():
+        reasons = shapely.is_valid_reason(geometries[invalid])
+        repaired = shapely.make_valid(geometries[invalid])
+        geometries = geometries.copy()
+        geometries[invalid] = [_polygonal_part(g) for g in repaired]
+        examples = "; ".join(f"feature {fid}: {reason}" for fid, reason in zip(fids[invalid][:3], reasons[:3]))
+        more = f" and {int(invalid.sum()) - 3} more" if invalid.sum() > 3 else ""
+        notes.append(f"{where}: repaired {int(invalid.sum())} invalid polygon(s) with make_valid ({examples}{more})")
+        keep = np.array([g is not None for g in geometries], dtype=bool)
+        geometries, fids = geometries[keep], fids[keep]
+
+    geometries = _reproject(ref, geometries, source_crs, target_crs)
+    if clip_box is not None and len(geometries):
+        clipped = shapely.clip_by_rect(geometries, *clip_box)
+        # Clipping can leave slivers of lower dimension on the box's edge; keep the areas.
+        clipped = np.array([_polygonal_part(g) for g in clipped], dtype=object)
+        keep = np.array([g is not None for g in clipped], dtype=bool)
+        geometries = clipped[keep]
+    if len(geometries) == 0:
+        notes.append(f"{where}: no {label} feature of its {total} lies within the grid bounds; check the bounds "
+                     "and the layer's CRS if you expected some")
+    return Layer(ref=ref, role=role, geometries=np.asarray(geometries, dtype=object),
+                 source_crs=source_crs.to_string(), features_read=total, notes=tuple(notes))
+
+
+def read_path_layer(ref: LayerRef, target_crs) -> shapely.LineString:
+    """The user's route: one LineString (a MultiLineString that joins into one line is accepted)."""
+    target_crs = CRS.from_user_input(target_crs)
+    geometries, fids, source_crs, _, _ = _read(ref, target_crs, None)
+    geometries = [g for g in geometries if g is not None and not g.is_empty]
+    if len(geometries) != 1:
+        raise _error(ref, f"a path layer needs exactly one line feature, found {len(geometries)}")
+    line = geometries[0]
+    if shapely.get_type_id(line) not in _LINEAR:
+        raise _error(ref, f"the path feature is a {_type_name(line)}; give a LineString from start to goal")
+    if line.geom_type == "MultiLineString":
+        line = shapely.line_merge(line)
+        if line.geom_type != "LineString":
+            raise _error(ref, "the path's MultiLineString does not join into one line; give a single LineString")
+    return _reproject(ref, np.array([line], dtype=object), source_crs, target_crs)[0]
