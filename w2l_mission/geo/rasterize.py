@@ -1,0 +1,177 @@
+"""Vector layers -> the planning grid (DESIGN §2, §9: geo.grid), its memory guard and its GeoTIFF.
+
+Rasterizing is conservative on purpose: a cell is LAND if land touches it anywhere (`all_touched=True`), not
+only if land covers its centre, because a path through a cell that is half land would run the vehicle
+aground. No-surface zones are rasterized the same way (a cell partly in an anchorage is no place to
+surface), and land wins where both touch: a cell cannot be navigated at all if any of it is land.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rasterio
+import rasterio.features
+from affine import Affine
+from pyproj import CRS, Transformer
+
+from w2l_mission.config import display_path
+from w2l_mission.errors import input_error
+from w2l_mission.geo.grid import CLASS_NAMES, LAND, NO_SURFACE, WATER, GridMap
+from w2l_mission.outputs import atomic_path
+
+# Bytes per cell, at the peak of building a scenario: numpy arrays (the rasterized masks, the classes, A*'s
+# cost, best-cost, parent and done arrays, the distance transforms for clearance and snapping with their
+# index arrays, the labels of the connectivity check, the direction field's distance/progress arrays) come
+# to about 100; the pure-Python A* heap and the direction field's BFS rings hold a few Python tuples per
+# cell, about 400 more. The planner's per-cell model arrays are small next to these.
+NUMPY_BYTES_PER_CELL = 100
+PYTHON_BYTES_PER_CELL = 400
+BYTES_PER_CELL = NUMPY_BYTES_PER_CELL + PYTHON_BYTES_PER_CELL
+# Refuse a grid whose estimate would take more than this share of the memory the machine has free.
+MEMORY_SHARE = 0.5
+
+CLASS_COLOURS = {
+    WATER: (166, 206, 227),        # light blue
+    LAND: (205, 170, 125),         # tan
+    NO_SURFACE: (250, 128, 114),   # salmon, as the paper draws shipping lanes
+}
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """The grid's geometry before any cell is allocated: what the memory guard looks at."""
+
+    transform: Affine
+    height: int
+    width: int
+    crs: CRS
+    cell_size: float
+
+    @property
+    def cells(self) -> int:
+        return self.height * self.width
+
+    @property
+    def box(self) -> tuple[float, float, float, float]:
+        """(x_min, y_min, x_max, y_max) of the grid in its CRS."""
+        x0, y1 = self.transform.c, self.transform.f
+        return x0, y1 - self.height * self.cell_size, x0 + self.width * self.cell_size, y1
+
+
+def grid_spec(mission) -> GridSpec:
+    """The grid of a real-map mission: its bounds (or start/goal plus margin) in its metric CRS.
+
+    Edges are aligned to whole multiples of the cell size, so two missions in the same CRS and cell size
+    share cell edges (their grids can be compared cell by cell).
+    """
+    crs = CRS.from_user_input(mission.crs)
+    to_xy = Transformer.from_crs(4326, crs, always_xy=True)
+    if mission.bounds is not None:
+        x0, y0, x1, y1 = to_xy.transform_bounds(*mission.bounds, densify_pts=21)
+    else:
+        xs, ys = to_xy.transform([mission.start[0], mission.goal[0]], [mission.start[1], mission.goal[1]])
+        m = mission.margin_m
+        x0, y0, x1, y1 = min(xs) - m, min(ys) - m, max(xs) + m, max(ys) + m
+    if not all(math.isfinite(v) for v in (x0, y0, x1, y1)):
+        raise input_error(mission.source and display_path(mission.source), "crs", f"the mission area cannot be projected to {mission.crs}; "
+                                                 "choose a CRS that covers it (leave crs out for its UTM zone)")
+    cs = mission.cell_size_m
+    x0, y0 = math.floor(x0 / cs) * cs, math.floor(y0 / cs) * cs
+    x1, y1 = math.ceil(x1 / cs) * cs, math.ceil(y1 / cs) * cs
+    width, height = max(1, round((x1 - x0) / cs)), max(1, round((y1 - y0) / cs))
+    return GridSpec(transform=Affine(cs, 0.0, x0, 0.0, -cs, y1), height=height, width=width, crs=crs,
+                    cell_size=cs)
+
+
+def estimate_bytes(cells: int) -> int:
+    return int(cells) * BYTES_PER_CELL
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the system can give without swapping (Linux MemAvailable), or None where unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.1f} GB" if n >= 1e8 else f"{n / 1e6:.0f} MB"
+
+
+def check_memory(height: int, width: int, max_cells: int, source=None, available: int | None = -1) -> int:
+    """Refuse a grid too large before allocating it; returns the estimate in bytes.
+
+    Two limits: the mission's `max_cells` (a deliberate cap, so a typo in cell_size_m cannot start an
+    hour-long build) and the machine's free memory. `available=-1` reads the machine's.
+    """
+    cells = int(height) * int(width)
+    need = estimate_bytes(cells)
+    size = f"the grid would be {height:,} x {width:,} = {cells:,} cells (about {_gb(need)} for the grid and the planner's arrays)"
+    if cells > max_cells:
+        raise input_error(source, "cell_size_m", f"{size}, more than max_cells = {max_cells:,}; use larger cells, "
+                                                 "smaller bounds or margin_m, or raise max_cells")
+    if available == -1:
+        available = available_memory_bytes()
+    if available is not None and need > MEMORY_SHARE * available:
+        raise input_error(source, "cell_size_m", f"{size}, but only {_gb(available)} of memory is free; use larger "
+                                                 "cells or smaller bounds")
+    return need
+
+
+def rasterize_classes(spec: GridSpec, land, no_surface) -> np.ndarray:
+    """int8 (H, W) classes from iterables of polygons in the grid's CRS: land wins over no-surface."""
+    shape = (spec.height, spec.width)
+
+    def burn(geometries) -> np.ndarray:
+        geometries = [g for g in geometries if g is not None and not g.is_empty]
+        if not geometries:
+            return np.zeros(shape, dtype=bool)
+        mask = rasterio.features.rasterize(((g, 1) for g in geometries), out_shape=shape,
+                                           transform=spec.transform, fill=0, all_touched=True, dtype="uint8")
+        return mask.astype(bool)
+
+    classes = np.full(shape, WATER, dtype=np.int8)
+    classes[burn(no_surface)] = NO_SURFACE
+    classes[burn(land)] = LAND
+    return classes
+
+
+def build_grid(spec: GridSpec, land, no_surface, name: str = "") -> GridMap:
+    return GridMap(classes=rasterize_classes(spec, land, no_surface), transform=spec.transform, crs=spec.crs,
+                   cell_size=spec.cell_size, name=name)
+
+
+def write_geotiff(grid: GridMap, destination: str | Path) -> Path:
+    """The classes as a one-band uint8 GeoTIFF with CRS, transform, a colour table and the class names.
+
+    QGIS shows it in the colour table's colours; the class names are in the band's metadata (CLASS_0 = water,
+    ...) and in the band description.
+    """
+    destination = Path(destination)
+    profile = dict(driver="GTiff", height=grid.height, width=grid.width, count=1, dtype="uint8",
+                   transform=grid.transform, compress="deflate")
+    if grid.crs is not None:
+        profile["crs"] = rasterio.crs.CRS.from_wkt(grid.crs.to_wkt())
+    with atomic_path(destination) as tmp:
+        with rasterio.open(tmp, "w", **profile) as dst:
+            dst.write(grid.classes.astype(np.uint8), 1)
+            dst.write_colormap(1, {value: (*rgb, 255) for value, rgb in CLASS_COLOURS.items()})
+            dst.set_band_description(1, "class: " + ", ".join(f"{v}={n}" for v, n in CLASS_NAMES.items()))
+            dst.update_tags(1, **{f"CLASS_{v}": n for v, n in CLASS_NAMES.items()})
+            dst.update_tags(GRID_NAME=grid.name, CELL_SIZE_M=f"{grid.cell_size:g}",
+                            CLASSES=", ".join(f"{v}={n}" for v, n in CLASS_NAMES.items()),
+                            SOFTWARE="w2l-mission")
+    return destination
