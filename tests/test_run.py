@@ -1,0 +1,172 @@
+"""One run (Algorithm 1): the record, determinism, the paper's qualitative findings on a small ENV-TRAINING-like
+grid, and parameter checking (in Python, before compiled code) through the API and the `w2l run` command."""
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from w2l_mission.cli import main
+from w2l_mission.errors import W2LError
+from w2l_mission.geo.grid import LAND, NO_SURFACE, GridMap
+from w2l_mission.geo.path import astar_path, direction_field
+from w2l_mission.params import PlannerParams, paper_params
+from w2l_mission.sim.run import run_once
+
+FAST = {"simulations": 300, "particles": 300}
+
+
+def fast(planner, **changes):
+    return replace(paper_params(planner), **{**FAST, **changes})
+
+
+@pytest.fixture(scope="module")
+def lanes_grid():
+    """16 x 26: two obstacles and two 4-cell-wide shipping lanes across the path (like ENV-TRAINING)."""
+    classes = np.zeros((16, 26), np.int8)
+    classes[0:9, 6:9] = LAND
+    classes[7:16, 16:19] = LAND
+    for cols in (slice(10, 14), slice(20, 24)):
+        band = classes[:, cols]
+        band[band == 0] = NO_SURFACE
+    grid = GridMap.synthetic(classes, name="mini-training")
+    path = astar_path(grid, (13, 1), (2, 25), clearance_m=1)
+    return classes, path, direction_field(classes, path)
+
+
+def test_record_is_complete_and_consistent(lanes_grid):
+    classes, path, direction = lanes_grid
+    rec = run_once(classes, path, direction, planner="cc-pomcp", params=fast("cc-pomcp"), seed=3,
+                   keep_particles=True, name="mini")
+    assert rec.outcome in ("goal", "failed", "timeout")
+    assert (rec.failure_cause is None) == (rec.outcome != "failed")
+    n = rec.steps
+    for name in ("actions", "commands", "failed_fraction", "lam", "c_hat", "rewards", "planning_time_s", "p_lo"):
+        assert len(getattr(rec, name)) == n, name
+    assert rec.true_cells.shape == rec.dr_cells.shape == (n + 1, 2)
+    assert tuple(rec.true_cells[0]) == tuple(path[0]) == rec.start
+    assert rec.localizations == rec.actions.count("localize")
+    assert rec.cumulative_collision_pct == pytest.approx(100 * sum(rec.failed_fraction))
+    assert rec.total_return == pytest.approx(sum(rec.rewards))
+    assert all(0.0 <= f <= 1.0 for f in rec.failed_fraction)
+    assert all(lam >= 0 for lam in rec.lam) and rec.c_hat[0] == pytest.approx(0.1)
+    assert len(rec.particles) == n + 1 and rec.particles[0].shape == (300, 2)
+    if rec.outcome == "goal":
+        assert tuple(rec.true_cells[-1]) == rec.goal
+    # a localize resets dead reckoning to the true cell (exact fixes)
+    for t, action in enumerate(rec.actions):
+        if action == "localize" and not (rec.outcome == "failed" and t == n - 1):
+            assert tuple(rec.dr_cells[t + 1]) == tuple(rec.true_cells[t + 1])
+    data = json.loads(json.dumps(rec.to_json()))
+    assert data["outcome"] == rec.outcome and len(data["true_cells"]) == n + 1
+    assert len(data["particles"]) == n + 1
+
+
+@pytest.mark.parametrize("planner", ["cc-pomcp", "m2"])
+def test_same_seed_same_run(lanes_grid, planner):
+    classes, path, direction = lanes_grid
+    a = run_once(classes, path, direction, planner=planner, params=fast(planner), seed=42).to_json()
+    b = run_once(classes, path, direction, planner=planner, params=fast(planner), seed=42).to_json()
+    for record in (a, b):
+        record.pop("planning_time_s")  # wall-clock, the one thing that may differ
+    assert a == b
+
+
+def test_different_seeds_differ(lanes_grid):
+    classes, path, direction = lanes_grid
+    runs = [run_once(classes, path, direction, planner="m3", params=fast("m3"), seed=s).true_cells.tolist()
+            for s in range(4)]
+    assert len({json.dumps(r) for r in runs}) > 1
+
+
+@pytest.mark.parametrize("planner", ["m1", "m2", "m3"])
+def test_static_policies_fail_by_surfacing_in_a_lane(lanes_grid, planner):
+    classes, path, direction = lanes_grid
+    for seed in range(3):
+        rec = run_once(classes, path, direction, planner=planner, params=fast(planner), seed=seed)
+        assert rec.outcome == "failed" and rec.failure_cause == "no-surface", (seed, rec.outcome)
+        assert classes[tuple(rec.true_cells[-1])] == NO_SURFACE
+
+
+@pytest.mark.parametrize("planner", ["cc-pomcp", "pomcp"])
+def test_online_planners_never_surface_in_a_lane(lanes_grid, planner):
+    classes, path, direction = lanes_grid
+    for seed in range(3):
+        rec = run_once(classes, path, direction, planner=planner, params=fast(planner), seed=seed)
+        assert rec.failure_cause != "no-surface", seed
+        surfaced = rec.localize_cells
+        assert not np.any(classes[surfaced[:, 0], surfaced[:, 1]] == NO_SURFACE) if len(surfaced) else True
+        assert rec.outcome != "timeout", seed
+
+
+def test_cc_pomcp_localizes_where_the_belief_spreads_near_land():
+    """A long corridor between two land walls with the path along its middle: without fixes the along-track
+    error would eventually ground it at the corridor's bend, so CC-POMCP must surface at least once, while a
+    static M1 surfaces after every move."""
+    classes = np.full((9, 30), LAND, np.int8)
+    classes[3:6, 0:25] = 0
+    classes[3:9, 24:27] = 0
+    grid = GridMap.synthetic(classes)
+    path = astar_path(grid, (4, 0), (8, 25))
+    direction = direction_field(classes, path)
+    rec = run_once(classes, path, direction, planner="cc-pomcp", params=fast("cc-pomcp"), seed=1)
+    m1 = run_once(classes, path, direction, planner="m1", params=fast("m1"), seed=1)
+    assert rec.outcome == "goal" and rec.localizations >= 1
+    assert m1.localizations > rec.localizations
+
+
+# --- parameter checks ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("changes, message", [
+    ({"particles": -1}, "particles"),
+    ({"particles": 0}, "particles"),
+    ({"simulations": -5}, "simulations"),
+    ({"depth": 0}, "depth"),
+    ({"gamma": 0.0}, "gamma"),
+    ({"gamma": 1.5}, "gamma"),
+    ({"c_hat": -0.1}, "c_hat"),
+    ({"c_hat": math.nan}, "c_hat"),
+    ({"kappa": -1.0}, "kappa"),
+    ({"particles": 2.5}, "particles"),
+])
+def test_bad_params_raise_one_line_errors(lanes_grid, changes, message):
+    classes, path, direction = lanes_grid
+    with pytest.raises(W2LError, match=message) as info:
+        run_once(classes, path, direction, planner="cc-pomcp", params=replace(PlannerParams(), **changes))
+    assert "\n" not in str(info.value)
+
+
+def test_unknown_planner_and_bad_seed(lanes_grid):
+    classes, path, direction = lanes_grid
+    with pytest.raises(W2LError, match="unknown planner 'm9'"):
+        run_once(classes, path, direction, planner="m9")
+    with pytest.raises(W2LError, match="seed"):
+        run_once(classes, path, direction, planner="m1", seed=-1)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--planner", "bogus"], "unknown planner"),
+    (["--particles", "-3"], "--particles"),
+    (["--simulations", "0"], "--simulations"),
+    (["--c-hat", "-1"], "--c-hat"),
+    (["--seed", "abc"], "--seed"),
+])
+def test_cli_rejects_bad_options_in_one_line(capsys, argv, message):
+    assert main(["run", "training", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def test_cli_runs_a_builtin_mission_as_json(capsys):
+    assert main(["run", "training", "--planner", "cc-pomcp", "--seed", "5", "--simulations", "200",
+                 "--particles", "200", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["planner"] == "cc-pomcp" and record["seed"] == 5 and record["scenario"] == "training"
+    assert record["outcome"] in ("goal", "failed", "timeout") and record["steps"] == len(record["actions"])
+
+
+def test_cli_summary(capsys):
+    assert main(["run", "training", "--planner", "m1", "--seed", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "m1 on training (seed 1)" in out and "cumulative collision percentage" in out
