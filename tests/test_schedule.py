@@ -1,0 +1,124 @@
+"""The Monte-Carlo risk of a fixed schedule against an exact computation on a tiny grid."""
+
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS, GridMap
+from w2l_mission.geo.path import astar_path, direction_field
+from w2l_mission.params import ModelParams, paper_params
+from w2l_mission.plan.schedule import clopper_pearson, estimate_risk
+from w2l_mission.pomdp.model import build_model
+
+
+def corner_grid():
+    """An L-shaped channel: east along row 1, then south down column 5, with a lane across each leg.
+    Overshooting the corner runs into land, so grounding, lane and success all have real probability."""
+    classes = np.full((8, 8), LAND, dtype=np.int8)
+    classes[1, 0:6] = 0
+    classes[1:8, 5] = 0
+    classes[1, 3] = NO_SURFACE
+    classes[4, 5] = NO_SURFACE
+    grid = GridMap.synthetic(classes)
+    path = astar_path(grid, (1, 0), (7, 5))
+    return grid, path, direction_field(classes, path)
+
+
+def exact_failure_probability(classes, path, direction, schedule, p_ok=0.94, p_over=0.03, p_under=0.03,
+                              max_steps=200):
+    """Forward propagation of the exact distribution over (true, dead-reckoned, next scheduled index,
+    furthest waypoint) under the schedule policy, written from the spec independently of the compiled code."""
+    h, w = classes.shape
+    goal = tuple(path[-1])
+    index = {tuple(c): i for i, c in enumerate(path.tolist())}
+    schedule = sorted(schedule)
+    start = tuple(path[0])
+    dist = {(start, start, 0, 0): 1.0}
+    p_fail = p_goal = 0.0
+    for _ in range(max_steps):
+        nxt = defaultdict(float)
+        for (true, dr, k, furthest), p in dist.items():
+            here = index.get(dr, -1)
+            command = direction[dr]
+            movable = dr != goal and command != NO_DIRECTION
+            if movable and not (k < len(schedule) and here >= schedule[k]):
+                step = STEPS[command]
+                new_dr = (dr[0] + int(step[0]), dr[1] + int(step[1]))
+                for cells, q in ((1, p_ok), (2, p_over), (0, p_under)):
+                    pos, outcome = true, None
+                    for _ in range(cells):
+                        pos = (pos[0] + int(step[0]), pos[1] + int(step[1]))
+                        if not (0 <= pos[0] < h and 0 <= pos[1] < w) or classes[pos] == LAND:
+                            outcome = "fail"
+                            break
+                        if pos == goal:
+                            outcome = "goal"
+                            break
+                    if outcome == "fail":
+                        p_fail += p * q
+                    elif outcome == "goal":
+                        p_goal += p * q
+                    else:
+                        nxt[(pos, new_dr, k, max(furthest, index.get(new_dr, -1)))] += p * q
+            else:
+                if classes[true] == NO_SURFACE:
+                    p_fail += p
+                    continue
+                here = index.get(true, -1)
+                reach = max(here, furthest)
+                while k < len(schedule) and schedule[k] <= reach:
+                    k += 1
+                nxt[(true, true, k, reach)] += p
+        dist = nxt
+        if not dist:
+            break
+    return p_fail, p_goal
+
+
+@pytest.mark.parametrize("schedule", [[], [5], [2, 8], [1, 4, 6, 9]])
+def test_monte_carlo_risk_agrees_with_the_exact_failure_probability(schedule):
+    grid, path, direction = corner_grid()
+    exact_fail, exact_goal = exact_failure_probability(grid.classes, path, direction, schedule)
+    assert exact_fail + exact_goal == pytest.approx(1.0, abs=1e-9)
+    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"))
+    runs = 20_000
+    risk = estimate_risk(auv, path, policy="test", schedule=schedule, runs=runs, seed=7)
+    # Four binomial standard errors: a false alarm about once in 16,000 runs of this test.
+    tolerance = 4 * np.sqrt(exact_fail * (1 - exact_fail) / runs) + 1e-9
+    assert abs(risk.p_fail - exact_fail) <= tolerance
+    lo, hi = risk.p_fail_ci95
+    assert lo <= risk.p_fail <= hi
+    assert risk.failures + risk.successes + risk.timeouts == runs
+    assert sum(risk.by_cause.values()) == risk.failures
+    assert np.all(np.diff(risk.cumulative_risk) >= 0) and risk.cumulative_risk[-1] == pytest.approx(risk.p_fail)
+
+
+def test_surfacing_in_a_lane_is_counted_as_its_own_cause():
+    grid, path, direction = corner_grid()
+    lane_index = [i for i, c in enumerate(path.tolist()) if grid.classes[tuple(c)] == NO_SURFACE][0]
+    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"))
+    risk = estimate_risk(auv, path, policy="lane", schedule=[lane_index], runs=2000, seed=1)
+    # The lane is waypoint 3: the vehicle surfaces after three moves, and is really in the lane when those
+    # moves add up to three cells: 0.94^3 (1+1+1) + 6 * 0.94 * 0.03 * 0.03 (0+1+2 in any order) = 0.8357.
+    expected = 0.94**3 + 6 * 0.94 * 0.03 * 0.03
+    assert lane_index == 3
+    assert abs(risk.by_cause["no-surface"] / risk.runs - expected) <= 4 * np.sqrt(expected * (1 - expected) / risk.runs)
+
+
+def test_same_seed_same_estimate_and_every_k_policy_surfaces_more_often():
+    grid, path, direction = corner_grid()
+    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"))
+    a = estimate_risk(auv, path, policy="m1", every_k=1, runs=500, seed=3)
+    b = estimate_risk(auv, path, policy="m1", every_k=1, runs=500, seed=3)
+    assert a.to_json() == b.to_json()
+    m3 = estimate_risk(auv, path, policy="m3", every_k=3, runs=500, seed=3)
+    assert a.surfacings_mean > m3.surfacings_mean > 0
+
+
+def test_clopper_pearson_bounds():
+    assert clopper_pearson(0, 100)[0] == 0.0
+    assert clopper_pearson(100, 100)[1] == 1.0
+    lo, hi = clopper_pearson(10, 100)
+    # Known values of the exact interval for 10/100.
+    assert lo == pytest.approx(0.04900, abs=1e-4) and hi == pytest.approx(0.17622, abs=1e-4)
