@@ -1,0 +1,222 @@
+"""A scenario: everything the planners need about one mission, built once (DESIGN §9, the geo half).
+
+    mission.toml -> config -> geo.layers -> geo.rasterize (GridMap) -> snap start/goal -> geo.path (A*)
+                 -> direction field
+
+`load_scenario(path)` runs that pipeline for a mission file; `builtin_scenario(name)` for the missions that
+ship with the package (the study's synthetic grids and St. Thomas); `scenario_from_grid(...)` for a grid
+made in code (tests, textbook problems).
+"""
+
+from __future__ import annotations
+
+import os
+import site
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from w2l_mission.config import Mission, display_path, load_mission
+from w2l_mission.errors import W2LError, input_error
+from w2l_mission.geo import path as geopath
+from w2l_mission.geo.grid import GridMap
+from w2l_mission.params import PLANNERS, ModelParams, PlannerParams, VehicleParams, paper_params
+
+BUILTIN_MISSIONS = {
+    "training": "training.toml",
+    "training-nolanes": "training-nolanes.toml",
+    "tunnel": "tunnel.toml",
+    "stt": "stt.toml",
+}
+DATA_ENV = "W2L_DATA"          # a folder holding missions/ and maps/, overriding where they are looked for
+DATA_SHARE = Path("share") / "w2l-mission"   # where a (non-editable) install puts them: see data_root()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One mission ready to plan: the grid, the path from start to goal, the direction field and parameters.
+
+    `path` is (N, 2) int64 (row, col), 4-connected, navigable, path[0] the start and path[-1] the goal.
+    `direction` is int8 (H, W) of UP/DOWN/LEFT/RIGHT (`geo.grid`), NO_DIRECTION on land and on water that
+    cannot reach the path. `start_snap_m`/`goal_snap_m` are how far the mission's points were moved to
+    reach navigable water (0 for synthetic grids). `notes` are what the importer repaired or noticed.
+    """
+
+    name: str
+    mission: Mission | None
+    grid: GridMap
+    path: np.ndarray
+    direction: np.ndarray
+    start_snap_m: float
+    goal_snap_m: float
+    vehicle: VehicleParams
+    model: ModelParams
+    planners: Mapping[str, PlannerParams]
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def start(self) -> tuple[int, int]:
+        return int(self.path[0, 0]), int(self.path[0, 1])
+
+    @property
+    def goal(self) -> tuple[int, int]:
+        return int(self.path[-1, 0]), int(self.path[-1, 1])
+
+    @property
+    def path_length_m(self) -> float:
+        return geopath.path_length_m(self.path, self.grid.cell_size)
+
+
+def _default_planners() -> Mapping[str, PlannerParams]:
+    return MappingProxyType({name: paper_params(name) for name in PLANNERS})
+
+
+def scenario_from_grid(name: str, grid: GridMap, start, goal, *, clearance_m: float = 0.0,
+                       vehicle: VehicleParams | None = None, model: ModelParams | None = None,
+                       planners: Mapping[str, PlannerParams] | None = None) -> Scenario:
+    """A scenario on a grid built in code: A* from `start` to `goal` (cells), paper parameters by default."""
+    path = geopath.astar_path(grid, start, goal, clearance_m=clearance_m)
+    return Scenario(name=name, mission=None, grid=grid, path=path,
+                    direction=geopath.direction_field(grid.classes, path), start_snap_m=0.0, goal_snap_m=0.0,
+                    vehicle=vehicle or VehicleParams(), model=model or ModelParams(),
+                    planners=planners if planners is not None else _default_planners())
+
+
+def _prefixed(mission: Mission, exc: W2LError) -> W2LError:
+    """A path-stage error (which names the field: start, goal, path) prefixed with the mission file."""
+    return W2LError(f"{display_path(mission.source)}: {exc}") if mission.source else exc
+
+
+def _synthetic(mission: Mission):
+    from w2l_mission.geo.synthetic import synthetic_grid
+
+    grid, start, goal = synthetic_grid(mission.ascii, name=mission.name, cell_size=mission.cell_size_m)
+    from w2l_mission.geo.rasterize import check_memory
+
+    check_memory(grid.height, grid.width, mission.max_cells, display_path(mission.source))
+    return grid, start, goal, 0.0, 0.0, None, ()
+
+
+def _real(mission: Mission):
+    from w2l_mission.geo.layers import read_area_layer, read_path_layer
+    from w2l_mission.geo.rasterize import build_grid, check_memory, grid_spec
+
+    spec = grid_spec(mission)
+    check_memory(spec.height, spec.width, mission.max_cells, display_path(mission.source))
+    notes: list[str] = []
+    layers = {}
+    for role in ("land", "no_surface"):
+        layers[role] = []
+        for ref in getattr(mission, role):
+            layer = read_area_layer(ref, role, spec.crs, clip_box=spec.box)
+            notes.extend(layer.notes)
+            layers[role].extend(layer.geometries)
+    grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name)
+
+    route = None
+    try:
+        if mission.path is not None:
+            line = read_path_layer(mission.path, spec.crs)
+            route = geopath.rasterize_path_line(grid, line, source=f"{display_path(mission.path.path)}: "
+                                                                   f"{mission.path.where}")
+            start, goal = tuple(route[0]), tuple(route[-1])
+            start_snap, goal_snap = (_distance_to_cell(grid, point, cell)
+                                     for point, cell in ((mission.start, start), (mission.goal, goal)))
+            for what, moved in (("start", start_snap), ("goal", goal_snap)):
+                if moved > mission.snap_max_m + grid.cell_size:
+                    raise input_error(display_path(mission.source), what, f"the path line ends {moved:.0f} m from the mission's "
+                                                            f"{what}, more than snap_max_m = {mission.snap_max_m:g} m; "
+                                                            f"make the line run from start to goal")
+        else:
+            start, _ = geopath.snap_to_navigable(grid, grid.lonlat_to_cell(*mission.start), mission.snap_max_m,
+                                                 "start")
+            goal, _ = geopath.snap_to_navigable(grid, grid.lonlat_to_cell(*mission.goal), mission.snap_max_m,
+                                                "goal")
+            # Report how far the waypoint is from the point the user gave (not cell centre to cell centre):
+            # the same measure as for a user's path line, and what the vehicle will actually be off by.
+            start_snap, goal_snap = (_distance_to_cell(grid, point, cell)
+                                     for point, cell in ((mission.start, start), (mission.goal, goal)))
+    except W2LError as exc:
+        if mission.source is not None and str(exc).startswith(display_path(mission.source)):
+            raise
+        raise _prefixed(mission, exc) from None
+    return grid, start, goal, start_snap, goal_snap, route, tuple(notes)
+
+
+def _distance_to_cell(grid: GridMap, lonlat, cell) -> float:
+    x, y = grid.lonlat_to_xy(*lonlat)
+    cx, cy = grid.cell_to_xy(*cell)
+    return float(np.hypot(x - cx, y - cy))
+
+
+def build_scenario(mission: Mission) -> Scenario:
+    """Run the pipeline for a validated mission."""
+    if mission.synthetic:
+        grid, start, goal, start_snap, goal_snap, route, notes = _synthetic(mission)
+    else:
+        grid, start, goal, start_snap, goal_snap, route, notes = _real(mission)
+    try:
+        path = route if route is not None else geopath.astar_path(grid, start, goal,
+                                                                  clearance_m=mission.clearance_m)
+    except W2LError as exc:
+        raise _prefixed(mission, exc) from None
+    direction = geopath.direction_field(grid.classes, path)
+    return Scenario(name=mission.name, mission=mission, grid=grid, path=path, direction=direction,
+                    start_snap_m=float(start_snap), goal_snap_m=float(goal_snap), vehicle=mission.vehicle,
+                    model=mission.model, planners=mission.planners, notes=notes)
+
+
+def load_scenario(mission_path: str | Path) -> Scenario:
+    """Mission file -> Scenario; every user mistake raises `W2LError` naming the file and field."""
+    return build_scenario(load_mission(mission_path))
+
+
+# --- the bundled missions and maps ------------------------------------------------------------------------
+
+
+def _candidate_roots() -> list[Path]:
+    roots = []
+    if os.environ.get(DATA_ENV):
+        roots.append(Path(os.environ[DATA_ENV]))
+    # A source checkout or an editable install: missions/ and maps/ sit beside the package folder.
+    roots.append(Path(__file__).resolve().parent.parent)
+    # A wheel install: pyproject's data-files put them under <prefix>/share/w2l-mission (venv or system),
+    # or under the user base for `pip install --user`.
+    for prefix in dict.fromkeys((sys.prefix, sys.base_prefix, site.getuserbase() if hasattr(site, "getuserbase") else "")):
+        if prefix:
+            roots.append(Path(prefix) / DATA_SHARE)
+    return roots
+
+
+def data_root() -> Path:
+    """The folder holding the bundled `missions/` and `maps/`."""
+    roots = _candidate_roots()
+    for root in roots:
+        if (root / "missions").is_dir() and (root / "maps").is_dir():
+            return root
+    raise W2LError("cannot find the bundled missions/ and maps/ folders (looked in "
+                   + ", ".join(str(r) for r in roots) + f"); set {DATA_ENV} to the folder that holds them")
+
+
+def builtin_mission_path(name: str) -> Path:
+    if name not in BUILTIN_MISSIONS:
+        raise input_error(None, "mission", f"no built-in mission {name!r}; choose one of {', '.join(BUILTIN_MISSIONS)} "
+                                           "or give a mission file")
+    return data_root() / "missions" / BUILTIN_MISSIONS[name]
+
+
+def builtin_scenario(name: str) -> Scenario:
+    """One of the bundled missions: `training`, `training-nolanes`, `tunnel` (the study's grids) or `stt`."""
+    return load_scenario(builtin_mission_path(name))
+
+
+def resolve_mission(argument: str | Path) -> Path:
+    """A command-line MISSION: an existing file, else a built-in mission's name."""
+    path = Path(argument)
+    if path.exists() or str(argument) not in BUILTIN_MISSIONS:
+        return path
+    return builtin_mission_path(str(argument))
