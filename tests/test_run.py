@@ -170,3 +170,17 @@ def test_cli_summary(capsys):
     assert main(["run", "training", "--planner", "m1", "--seed", "1"]) == 0
     out = capsys.readouterr().out
     assert "m1 on training (seed 1)" in out and "cumulative collision percentage" in out
+
+
+def test_gps_noise_run_keeps_dead_reckoning_on_the_fix(lanes_grid):
+    from w2l_mission.params import ModelParams
+
+    classes, path, direction = lanes_grid
+    rec = run_once(classes, path, direction, planner="m3", params=fast("m3"), seed=2,
+                   model=ModelParams(gps_noise_m=1.0), keep_particles=True)
+    assert rec.outcome in ("goal", "failed", "timeout") and rec.localizations >= 1
+    for t, action in enumerate(rec.actions[:-1]):
+        if action == "localize":
+            # the fix is the true cell plus noise: within a few cells of it, and the particles around it
+            assert np.abs(rec.dr_cells[t + 1] - rec.true_cells[t + 1]).max() <= 5
+            assert np.abs(rec.particles[t + 1] - rec.dr_cells[t + 1]).max() <= 6

@@ -117,3 +117,16 @@ def root_states(cells, dr_row, dr_col, fixed, out):
         out[i, DR], out[i, DC] = dr_row, dr_col
         out[i, STATUS] = ACTIVE
         out[i, FIXED] = fixed
+
+
+# These functions inline the model's transition and cell lookups: recompile them when model.py changes.
+def _tie_caches() -> None:
+    import w2l_mission.geo.grid as grid_module
+    import w2l_mission.pomdp.model as model_module
+    from w2l_mission.pomdp._cache import depends_on
+
+    depends_on((model_module, grid_module), _reinvigorate, belief_move, belief_localize, fraction_in_class,
+               root_states)
+
+
+_tie_caches()

@@ -1,0 +1,119 @@
+"""Planner benchmark: decision time, simulations per second, whole-run time and compile/cache start-up.
+
+    python benchmarks/bench_planner.py [--mission training] [--runs 4] [--skip-startup]
+
+At the paper's parameters (1000 particles, depth 8, 2000 simulations) on ENV-TRAINING:
+- per-decision planning time of POMCP and CC-POMCP (median, 10th/90th percentile, max) over every decision
+  of `--runs` whole runs (at least 50 decisions), and the simulations per second that gives;
+- the whole run's wall time (median over the runs);
+- start-up in a fresh process: import + first decision with an empty numba cache (NUMBA_CACHE_DIR pointing
+  at a new temporary folder: everything compiles) and again with that cache filled (everything loads).
+Timings are wall-clock on one core (the compiled search is single-threaded); the CPU is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+STARTUP_SNIPPET = """
+import time
+t0 = time.perf_counter()
+from w2l_mission.scenario import builtin_scenario
+from w2l_mission.sim.run import run_once
+scenario = builtin_scenario({mission!r})
+t1 = time.perf_counter()
+run_once(scenario.grid.classes, scenario.path, scenario.direction, planner="cc-pomcp", seed=0, max_steps=1)
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def startup(mission: str, cache_dir: str) -> tuple[float, float, float]:
+    """(import + scenario s, first run step s, process wall s) in a fresh interpreter."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, "PYTHONPATH": str(ROOT)}
+    began = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", STARTUP_SNIPPET.format(mission=mission)], env=env,
+                         capture_output=True, text=True, check=True, cwd=ROOT)
+    wall = time.perf_counter() - began
+    load, first = (float(x) for x in out.stdout.split())
+    return load, first, wall
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--mission", default="training")
+    parser.add_argument("--runs", type=int, default=4, help="whole runs per planner (default 4)")
+    parser.add_argument("--skip-startup", action="store_true", help="skip the fresh-process start-up timing")
+    args = parser.parse_args()
+
+    from w2l_mission.params import paper_params
+    from w2l_mission.scenario import builtin_scenario
+    from w2l_mission.sim.run import run_once
+
+    scenario = builtin_scenario(args.mission)
+    classes, path, direction = scenario.grid.classes, scenario.path, scenario.direction
+    # warm up: compile (or load) everything before timing
+    run_once(classes, path, direction, planner="cc-pomcp", seed=0, max_steps=2)
+    run_once(classes, path, direction, planner="pomcp", seed=0, max_steps=2)
+
+    print(f"w2l-mission planner benchmark: {scenario.name}, {scenario.grid.height}x{scenario.grid.width} grid, "
+          f"path {len(path)} cells; {cpu_name()}, Python {platform.python_version()}")
+    header = (f"{'planner':<9} {'decisions':>9} {'median ms':>10} {'p10 ms':>8} {'p90 ms':>8} {'max ms':>8} "
+              f"{'sims/s':>10} {'run s':>7}  outcomes")
+    print(header)
+    print("-" * len(header))
+    for planner in ("pomcp", "cc-pomcp"):
+        params = paper_params(planner)
+        times, run_walls, outcomes = [], [], []
+        seed = 0
+        while seed < args.runs or len(times) < 50:
+            began = time.perf_counter()
+            rec = run_once(classes, path, direction, planner=planner, params=params, seed=seed)
+            run_walls.append(time.perf_counter() - began)
+            times.extend(rec.planning_time_s)
+            outcomes.append(rec.outcome[0])
+            seed += 1
+        t = np.array(times) * 1000
+        median = float(np.median(t))
+        print(f"{planner:<9} {len(t):>9} {median:>10.2f} {np.percentile(t, 10):>8.2f} {np.percentile(t, 90):>8.2f} "
+              f"{t.max():>8.2f} {params.simulations / (median / 1000):>10,.0f} {statistics.median(run_walls):>7.2f}  "
+              f"{''.join(outcomes)} (g=goal f=failed t=timeout)")
+    p = paper_params("cc-pomcp")
+    print(f"parameters: {p.particles} particles, depth {p.depth}, {p.simulations} simulations (paper); "
+          "decision time = root particles + search + policy, as in a run")
+
+    if not args.skip_startup:
+        with tempfile.TemporaryDirectory(prefix="w2l-numba-cold-") as cache:
+            cold = startup(args.mission, cache)
+            warm = startup(args.mission, cache)
+        print(f"{'start-up (fresh process)':<26} {'import+scenario s':>18} {'first decision s':>17} {'process s':>10}")
+        print(f"{'cold (empty numba cache)':<26} {cold[0]:>18.2f} {cold[1]:>17.2f} {cold[2]:>10.2f}")
+        print(f"{'warm (cache filled)':<26} {warm[0]:>18.2f} {warm[1]:>17.2f} {warm[2]:>10.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
