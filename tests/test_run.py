@@ -184,3 +184,18 @@ def test_gps_noise_run_keeps_dead_reckoning_on_the_fix(lanes_grid):
             # the fix is the true cell plus noise: within a few cells of it, and the particles around it
             assert np.abs(rec.dr_cells[t + 1] - rec.true_cells[t + 1]).max() <= 5
             assert np.abs(rec.particles[t + 1] - rec.dr_cells[t + 1]).max() <= 6
+
+
+def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
+    from w2l_mission.pomdp.planner import lambda_max
+
+    classes, path, direction = lanes_grid
+    rec = run_once(classes, path, direction, planner="m2", params=fast("m2"), seed=0, max_steps=3)
+    assert (rec.outcome, rec.steps, rec.failure_cause) == ("timeout", 3, None)
+    # An unreachable budget (0) drives lambda up to its bound; a large Slater margin tau makes that small.
+    params = fast("cc-pomcp", alpha=5.0, c_hat=0.0, tau=1e4)
+    rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=0, max_steps=15)
+    bound = lambda_max(params, -103.0, 100.0)
+    assert bound == pytest.approx(203.0 / (1e4 * 0.1))
+    assert all(0.0 <= lam <= bound for lam in rec.lam)
+    assert max(rec.lam) == pytest.approx(bound)
