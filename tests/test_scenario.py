@@ -111,6 +111,12 @@ def test_user_given_path_line(scenarios, tmp_path):
     s = load_scenario(mission)
     assert np.array_equal(s.path, stt.path)
     assert s.start_snap_m == pytest.approx(stt.start_snap_m) and s.goal_snap_m == pytest.approx(stt.goal_snap_m)
+    # A route that does not start at the mission's start is refused, naming the mission file and field.
+    collection = json.loads(route.read_text())
+    collection["features"][0]["geometry"]["coordinates"] = collection["features"][0]["geometry"]["coordinates"][30:]
+    route.write_text(json.dumps(collection))
+    with pytest.raises(W2LError, match=r"m.toml: start: the path line ends \d+ m from the mission's start"):
+        load_scenario(mission)
 
 
 def test_scenario_from_grid():

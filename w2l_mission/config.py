@@ -156,8 +156,9 @@ class _Checker:
         return value
 
     def integer(self, value: Any, field: str, *, minimum: int | None = None) -> int:
+        # A count given as 10.0 is refused too: TOML tells integers from floats, and so should the user.
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(field, f"must be a whole number >= {minimum}, got {_show(value)}")  # 10.0 too: a count
+            raise self.error(field, f"must be a whole number >= {minimum}, got {_show(value)}")
         if minimum is not None and value < minimum:
             raise self.error(field, f"must be a whole number >= {minimum}, got {value}")
         return int(value)

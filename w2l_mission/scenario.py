@@ -24,6 +24,9 @@ from w2l_mission.config import Mission, display_path, load_mission
 from w2l_mission.errors import W2LError, input_error
 from w2l_mission.geo import path as geopath
 from w2l_mission.geo.grid import GridMap
+from w2l_mission.geo.layers import read_area_layer, read_path_layer
+from w2l_mission.geo.rasterize import build_grid, check_memory, grid_spec
+from w2l_mission.geo.synthetic import synthetic_grid
 from w2l_mission.params import PLANNERS, ModelParams, PlannerParams, VehicleParams, paper_params
 
 BUILTIN_MISSIONS = {
@@ -92,19 +95,12 @@ def _prefixed(mission: Mission, exc: W2LError) -> W2LError:
 
 
 def _synthetic(mission: Mission):
-    from w2l_mission.geo.synthetic import synthetic_grid
-
     grid, start, goal = synthetic_grid(mission.ascii, name=mission.name, cell_size=mission.cell_size_m)
-    from w2l_mission.geo.rasterize import check_memory
-
     check_memory(grid.height, grid.width, mission.max_cells, display_path(mission.source))
     return grid, start, goal, 0.0, 0.0, None, ()
 
 
 def _real(mission: Mission):
-    from w2l_mission.geo.layers import read_area_layer, read_path_layer
-    from w2l_mission.geo.rasterize import build_grid, check_memory, grid_spec
-
     spec = grid_spec(mission)
     check_memory(spec.height, spec.width, mission.max_cells, display_path(mission.source))
     notes: list[str] = []
@@ -118,32 +114,30 @@ def _real(mission: Mission):
     grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name)
 
     route = None
-    try:
-        if mission.path is not None:
-            line = read_path_layer(mission.path, spec.crs)
-            route = geopath.rasterize_path_line(grid, line, source=f"{display_path(mission.path.path)}: "
-                                                                   f"{mission.path.where}")
-            start, goal = tuple(route[0]), tuple(route[-1])
-            start_snap, goal_snap = (_distance_to_cell(grid, point, cell)
-                                     for point, cell in ((mission.start, start), (mission.goal, goal)))
-            for what, moved in (("start", start_snap), ("goal", goal_snap)):
-                if moved > mission.snap_max_m + grid.cell_size:
-                    raise input_error(display_path(mission.source), what, f"the path line ends {moved:.0f} m from the mission's "
-                                                            f"{what}, more than snap_max_m = {mission.snap_max_m:g} m; "
-                                                            f"make the line run from start to goal")
-        else:
+    if mission.path is not None:
+        # The user's route: errors from reading and rasterizing it name the route file and map.path.
+        line = read_path_layer(mission.path, spec.crs)
+        route = geopath.rasterize_path_line(grid, line, source=f"{display_path(mission.path.path)}: "
+                                                               f"{mission.path.where}")
+        start, goal = tuple(route[0]), tuple(route[-1])
+    else:
+        try:
             start, _ = geopath.snap_to_navigable(grid, grid.lonlat_to_cell(*mission.start), mission.snap_max_m,
                                                  "start")
             goal, _ = geopath.snap_to_navigable(grid, grid.lonlat_to_cell(*mission.goal), mission.snap_max_m,
                                                 "goal")
-            # Report how far the waypoint is from the point the user gave (not cell centre to cell centre):
-            # the same measure as for a user's path line, and what the vehicle will actually be off by.
-            start_snap, goal_snap = (_distance_to_cell(grid, point, cell)
-                                     for point, cell in ((mission.start, start), (mission.goal, goal)))
-    except W2LError as exc:
-        if mission.source is not None and str(exc).startswith(display_path(mission.source)):
-            raise
-        raise _prefixed(mission, exc) from None
+        except W2LError as exc:
+            raise _prefixed(mission, exc) from None
+    # How far the waypoint is from the point the user gave (not cell centre to cell centre): what the
+    # vehicle will actually be off by, measured the same way for a snapped point and a route's end.
+    start_snap, goal_snap = (_distance_to_cell(grid, point, cell)
+                             for point, cell in ((mission.start, start), (mission.goal, goal)))
+    if route is not None:
+        for what, moved in (("start", start_snap), ("goal", goal_snap)):
+            if moved > mission.snap_max_m + grid.cell_size:
+                raise input_error(display_path(mission.source), what,
+                                  f"the path line ends {moved:.0f} m from the mission's {what}, more than "
+                                  f"snap_max_m = {mission.snap_max_m:g} m; make the line run from start to goal")
     return grid, start, goal, start_snap, goal_snap, route, tuple(notes)
 
 

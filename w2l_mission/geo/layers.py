@@ -134,7 +134,7 @@ def _read(ref: LayerRef, target_crs: CRS, clip_box: tuple[float, float, float, f
         geometries = shapely.from_wkb(wkb)
     except (*_PYOGRIO_ERRORS, shapely.errors.GEOSException) as exc:
         raise _error(ref, f"cannot read the layer's features ({_one_line(exc)})") from None
-    return geometries, np.asarray(fids), source_crs, int(info["features"]), bbox
+    return geometries, np.asarray(fids), source_crs, int(info["features"])
 
 
 def _type_name(geometry) -> str:
@@ -172,7 +172,7 @@ def read_area_layer(ref: LayerRef, role: str, target_crs, clip_box=None) -> Laye
         raise ValueError(f"not an area role: {role}")
     target_crs = CRS.from_user_input(target_crs)
     label = ROLE_LABELS[role]
-    geometries, fids, source_crs, total, _ = _read(ref, target_crs, clip_box)
+    geometries, fids, source_crs, total = _read(ref, target_crs, clip_box)
     notes: list[str] = []
     where = f"{display_path(ref.path)} ({ref.where})" if ref.where else display_path(ref.path)
 
@@ -219,7 +219,7 @@ def read_area_layer(ref: LayerRef, role: str, target_crs, clip_box=None) -> Laye
 def read_path_layer(ref: LayerRef, target_crs) -> shapely.LineString:
     """The user's route: one LineString (a MultiLineString that joins into one line is accepted)."""
     target_crs = CRS.from_user_input(target_crs)
-    geometries, fids, source_crs, _, _ = _read(ref, target_crs, None)
+    geometries, _, source_crs, _ = _read(ref, target_crs, None)
     geometries = [g for g in geometries if g is not None and not g.is_empty]
     if len(geometries) != 1:
         raise _error(ref, f"a path layer needs exactly one line feature, found {len(geometries)}")
