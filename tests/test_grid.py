@@ -9,7 +9,7 @@ import rasterio
 import shapely
 from pyproj import Geod
 
-from w2l_mission.config import LayerRef, load_mission
+from w2l_mission.config import load_mission
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_SURFACE, WATER, GridMap
 from w2l_mission.geo.layers import read_area_layer

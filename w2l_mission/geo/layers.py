@@ -13,7 +13,6 @@ by hand) are repaired with `shapely.make_valid`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pyogrio
