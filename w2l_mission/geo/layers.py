@@ -68,6 +68,10 @@ def _check_file(ref: LayerRef) -> None:
     if path.suffix.lower() not in FORMATS:
         kinds = ", ".join(f"{ext} ({name})" for ext, name in FORMATS.items())
         raise _error(ref, f"unsupported file type {path.suffix or '(no extension)'!r}; supported: {kinds}")
+    needs = {".kml": ("KML", "LIBKML"), ".kmz": ("LIBKML",)}.get(path.suffix.lower())
+    if needs and not set(needs) & set(pyogrio.list_drivers()):
+        raise _error(ref, f"this GDAL ({pyogrio.__gdal_version_string__}) has no {' or '.join(needs)} driver; "
+                          "convert the file to GeoJSON or GeoPackage (e.g. with ogr2ogr or QGIS)")
 
 
 def _layer_name(ref: LayerRef) -> str | None:
