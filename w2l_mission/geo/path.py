@@ -26,16 +26,16 @@ def _describe_cell(grid: GridMap, cell) -> str:
     row, col = int(cell[0]), int(cell[1])
     if grid.crs is None:
         return f"cell (row {row}, col {col})"
-    lon, lat = grid.cell_to_lonlat(row, col)
-    return f"cell (row {row}, col {col}) at {float(lat):.5f} N, {float(lon):.5f} E"
+    lon, lat = (float(v) for v in grid.cell_to_lonlat(row, col))
+    return (f"cell (row {row}, col {col}) at {abs(lat):.5f} {'N' if lat >= 0 else 'S'}, "
+            f"{abs(lon):.5f} {'E' if lon >= 0 else 'W'}")
 
 
 def distance_to_land_m(grid: GridMap) -> np.ndarray:
-    """Euclidean distance from each cell centre to the nearest land cell centre, in metres (inf without land)."""
-    land = grid.classes == LAND
-    if not land.any():
-        return np.full(grid.shape, np.inf)
-    return ndimage.distance_transform_edt(~land) * grid.cell_size
+    """Euclidean distance from each cell centre to the nearest land cell centre or to just beyond the map's
+    edge, in metres: leaving the map fails a run as surely as grounding, so the edge needs clearance too."""
+    blocked = np.pad(grid.classes == LAND, 1, constant_values=True)
+    return ndimage.distance_transform_edt(~blocked)[1:-1, 1:-1] * grid.cell_size
 
 
 def clearance_cost(grid: GridMap, clearance_m: float) -> np.ndarray:

@@ -165,3 +165,15 @@ def schedule_from_record(record, path: np.ndarray) -> list[int]:
             if cell in index and (not out or out[-1] != index[cell]):
                 out.append(index[cell])
     return out
+
+
+def _tie_caches() -> None:
+    """The simulator inlines the model's transition: recompile it when model.py (or grid.py) changes."""
+    import w2l_mission.geo.grid as grid_module
+    import w2l_mission.pomdp.model as model_module
+    from w2l_mission.pomdp._cache import depends_on
+
+    depends_on((model_module, grid_module), _simulate_fixed_policy)
+
+
+_tie_caches()

@@ -104,9 +104,14 @@ def resolve_params(planner: str, params: PlannerParams | None, source: str = "pl
 def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, planner: str = "cc-pomcp",
              params: PlannerParams | None = None, model: ModelParams | None = None, seed: int = 0,
              keep_particles: bool = False, cell_size: float = 1.0, name: str = "",
-             max_steps: int | None = None) -> RunRecord:
+             max_steps: int | None = None, nominal: bool = False, progress=None) -> RunRecord:
     """Simulate one run of `planner` along `path` (start = path[0], goal = path[-1]) on the grid `classes`
-    with the LLP's `direction` field. Static planners use `params` only for rewards and belief size."""
+    with the LLP's `direction` field. Static planners use `params` only for rewards and belief size.
+
+    `nominal=True` runs the true vehicle without motion or GPS noise (every move goes exactly as commanded,
+    every fix finds it where it believes it is) while the planner still plans under the noisy model: the
+    run that turns a planner into a fixed surfacing schedule (DESIGN §7). `progress(step, limit)` is called
+    after every step."""
     model = model or ModelParams()
     params = resolve_params(planner, params)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -118,6 +123,8 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
     goal = (int(path[-1, 0]), int(path[-1, 1]))
     auv = build_model(classes, direction, goal, model, params, cell_size)
     limit = default_max_steps(len(path), model) if max_steps is None else int(max_steps)
+    if nominal and not model.p_move_ok > 0:
+        raise input_error("model", "p_move_ok", "must be > 0 for a nominal run (the exactly commanded move)")
 
     planner_seq, vehicle_seq = np.random.SeedSequence(int(seed)).spawn(2)
     seed_numba(int(planner_seq.generate_state(1)[0]))
@@ -164,6 +171,8 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
             fraction = float(bel.fraction_in_class(cells, NO_SURFACE, mi))
         u = vehicle_rng.random()
         z_row, z_col = vehicle_rng.standard_normal(2)
+        if nominal:
+            u, z_row, z_col = 0.0, 0.0, 0.0  # u = 0 falls in the exact-move band: p_move_ok > 0 is checked
         reward, cost, _obs, terminal, cause = true_step(state, action, u, z_row, z_col, mi, mf)
         if action == LOCALIZE and not terminal:
             bel.belief_localize(cells, state[DR], state[DC], sigma, mi)
@@ -187,6 +196,8 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
         rec.steps = t + 1
         true_cells.append((state[TR], state[TC]))
         dr_cells.append((state[DR], state[DC]))
+        if progress is not None:
+            progress(t + 1, limit)
         if terminal:
             rec.outcome = "goal" if state[STATUS] == GOAL else "failed"
             rec.failure_cause = CAUSE_NAMES[int(cause)] if state[STATUS] == FAILED else None
@@ -200,7 +211,8 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
 
 
 def run_scenario(scenario, planner: str = "cc-pomcp", seed: int = 0, params: PlannerParams | None = None,
-                 keep_particles: bool = False, max_steps: int | None = None) -> RunRecord:
+                 keep_particles: bool = False, max_steps: int | None = None, nominal: bool = False,
+                 progress=None) -> RunRecord:
     """`run_once` on a `w2l_mission.scenario.Scenario`, with the mission's parameters for `planner` unless
     `params` is given (the paper's where the mission has none)."""
     if params is None:
@@ -209,7 +221,7 @@ def run_scenario(scenario, planner: str = "cc-pomcp", seed: int = 0, params: Pla
     return run_once(scenario.grid.classes, scenario.path, scenario.direction, planner=planner, params=params,
                     model=getattr(scenario, "model", None) or ModelParams(), seed=seed,
                     keep_particles=keep_particles, cell_size=float(scenario.grid.cell_size),
-                    name=getattr(scenario, "name", ""), max_steps=max_steps)
+                    name=getattr(scenario, "name", ""), max_steps=max_steps, nominal=nominal, progress=progress)
 
 
 __all__ = ["RunRecord", "run_once", "run_scenario", "resolve_params", "default_max_steps", "STATIC_PLANNERS"]

@@ -1,0 +1,175 @@
+"""`w2l plan` end to end on the bundled St. Thomas mission (small budgets), and the pieces it is made of."""
+
+import json
+
+import numpy as np
+import pytest
+import shapely
+from pyogrio.raw import read as ogr_read
+
+from w2l_mission.cli import main
+from w2l_mission.plan.pipeline import make_plan
+from w2l_mission.plan.route import route_indices
+from w2l_mission.params import paper_params
+from w2l_mission.scenario import builtin_scenario
+from w2l_mission.sim.run import run_scenario
+from dataclasses import replace
+
+SMALL = ["--runs", "300", "--simulations", "300", "--particles", "200", "--quiet"]
+FILES = ("plan.geojson", "plan.plan", "plan.waypoints", "plan.gpx", "plan.kml", "plan.csv", "plan.png",
+         "review.rrd", "report.json", "report.md")
+
+
+@pytest.fixture(scope="module")
+def stt():
+    return builtin_scenario("stt")
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan") / "stt"
+    assert main(["plan", "stt", "-o", str(out), "--seed", "3", *SMALL]) == 0
+    return out
+
+
+def test_plan_writes_every_file(planned):
+    for name in FILES:
+        assert (planned / name).is_file() and (planned / name).stat().st_size > 0, name
+    assert not list(planned.glob("*.part")) and not list(planned.glob(".*"))
+
+
+def test_geojson_surface_points_are_the_scheduled_cells(planned, stt):
+    report = json.loads((planned / "report.json").read_text())
+    schedule = report["schedule"]["path_indices"]
+    assert schedule == sorted(schedule) and len(set(schedule)) == len(schedule)
+    meta, _fids, geometry, fields = ogr_read(planned / "plan.geojson")
+    names = list(meta["fields"])
+    geoms = shapely.from_wkb(geometry)
+    points = [(g, {n: fields[i][k] for i, n in enumerate(names)}) for k, g in enumerate(geoms) if g.geom_type == "Point"]
+    surfaced = [g for g, props in points if props["action"] == "surface"]
+    lon, lat = stt.grid.cell_to_lonlat(stt.path[schedule, 0], stt.path[schedule, 1])
+    assert len(surfaced) == len(schedule)
+    for g, x, y in zip(surfaced, lon, lat):
+        assert abs(g.x - x) < 1e-6 and abs(g.y - y) < 1e-6
+    route = [g for g in geoms if g.geom_type == "LineString"][0]
+    assert route.coords[0] == pytest.approx((points[0][0].x, points[0][0].y), abs=1e-9)
+    start_lon, start_lat = stt.grid.cell_to_lonlat(*stt.start)
+    goal_lon, goal_lat = stt.grid.cell_to_lonlat(*stt.goal)
+    assert route.coords[0] == pytest.approx((float(start_lon), float(start_lat)), abs=1e-6)
+    assert route.coords[-1] == pytest.approx((float(goal_lon), float(goal_lat)), abs=1e-6)
+    # ETA and predicted risk never go backwards along the route.
+    etas = [props["eta_s"] for _, props in points]
+    risks = [props["cumulative_risk"] for _, props in points]
+    assert etas == sorted(etas) and risks == sorted(risks)
+
+
+def test_waypoints_file_surfaces_with_land_then_delay(planned):
+    from pymavlink import mavwp
+
+    loader = mavwp.MAVWPLoader()
+    loader.load(str(planned / "plan.waypoints"))
+    items = [loader.wp(i) for i in range(loader.count())]
+    report = json.loads((planned / "report.json").read_text())
+    lands = [i for i, wp in enumerate(items) if wp.command == 21]
+    assert len(lands) == len(report["schedule"]["surface_points"])
+    hold = report["vehicle"]["gps_fix_hold_s"]
+    for i in lands:
+        assert items[i + 1].command == 93 and items[i + 1].param1 == pytest.approx(hold)
+    transit = [wp for wp in items[1:] if wp.command == 16]
+    assert transit and all(wp.z == pytest.approx(-report["vehicle"]["transit_depth_m"]) for wp in transit)
+
+
+def test_report_risk_figures_are_consistent(planned):
+    report = json.loads((planned / "report.json").read_text())
+    risk = report["risk"]["risk"]
+    assert risk["runs"] == 300
+    assert risk["failures"] == sum(risk["by_cause"].values())
+    assert risk["failures"] + risk["successes"] + risk["timeouts"] == risk["runs"]
+    lo, hi = risk["p_fail_ci95"]
+    assert 0 <= lo <= risk["p_fail"] <= hi <= 1
+    policies = [c["policy"] for c in report["comparison"]]
+    assert policies == ["never surface", "m1", "m2", "m3"]
+    assert report["planner"]["seed"] == 3 and report["versions"]["numba"]
+    md = (planned / "report.md").read_text()
+    assert f"Surfaces {len(report['schedule']['surface_points'])} times" in md
+
+
+def test_review_holds_one_particle_frame_per_step(planned):
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(planned / "review.rrd")
+    rows = 0
+    for chunk in reader.stream():
+        if chunk.entity_path == "/map/particles" and not chunk.is_static:
+            rows += chunk.num_rows
+    report = json.loads((planned / "report.json").read_text())
+    assert rows == report["planner"]["nominal_run"]["steps"] + 1
+
+
+def test_nominal_run_keeps_the_vehicle_where_it_believes_it_is(stt):
+    params = replace(paper_params("cc-pomcp"), simulations=200, particles=200)
+    record = run_scenario(stt, "cc-pomcp", seed=1, params=params, nominal=True)
+    assert record.outcome == "goal"
+    assert np.array_equal(record.true_cells, record.dr_cells)
+
+
+def test_same_seed_same_plan(stt):
+    params = replace(paper_params("cc-pomcp"), simulations=200, particles=200)
+    a = make_plan(stt, seed=5, runs=200, params=params, keep_particles=False)
+    b = make_plan(stt, seed=5, runs=200, params=params, keep_particles=False)
+    assert a.schedule == b.schedule
+    assert a.chosen.risk.to_json() == b.chosen.risk.to_json()
+
+
+def test_route_keeps_start_goal_and_surfacings_and_its_legs_stay_off_land(stt):
+    from w2l_mission.plan.route import _leg_touches_land
+
+    schedule = [10, 40, 80]
+    indices = route_indices(stt.grid, stt.path, schedule)
+    assert indices[0] == 0 and indices[-1] == len(stt.path) - 1
+    assert set(schedule) <= set(indices) and indices == sorted(indices)
+    assert len(indices) < len(stt.path) / 2
+    for a, b in zip(indices[:-1], indices[1:]):
+        assert not _leg_touches_land(stt.grid, stt.path[a], stt.path[b])
+
+
+def test_refuses_a_non_empty_folder_and_keeps_what_is_there(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "plan.geojson").write_text("mine")
+    assert main(["plan", "stt", "-o", str(out), *SMALL]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not empty" in err[0] and "--force" in err[0]
+    assert (out / "plan.geojson").read_text() == "mine"
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["plan", "no/such/mission.toml"], "mission.toml"),
+    (["plan", "training"], "synthetic grid"),
+    (["plan", "stt", "--runs", "0"], "--runs"),
+])
+def test_bad_input_is_one_line_and_non_zero(tmp_path, capsys, argv, expected):
+    code = main([*argv, "-o", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1 and expected in err[0] and "Traceback" not in err[0]
+
+
+def test_an_output_path_under_a_file_is_refused(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["plan", "stt", "-o", str(blocker / "out"), *SMALL]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "output folder" in err[0]
+
+
+def test_an_interrupted_plan_leaves_no_half_written_file(tmp_path, monkeypatch):
+    import w2l_mission.plan.report as report
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "write_report", boom)
+    out = tmp_path / "out"
+    assert main(["plan", "stt", "-o", str(out), *SMALL, "--rerun", "none"]) == 130
+    assert not (out / "report.json").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".") or p.suffix == ".part"]

@@ -1,0 +1,121 @@
+"""`w2l plan MISSION -o OUTDIR`: the main job — a surfacing schedule as mission files, its risk, a review.
+
+Writes plan.geojson, plan.plan, plan.waypoints, plan.gpx, plan.kml, plan.csv (the mission files),
+report.json, report.md, plan.png and review.rrd. Every file is written under a temporary name and renamed,
+so an interrupted run leaves no half-written file.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+
+from w2l_mission.params import PLANNERS
+
+
+def register(subparsers, help_text: str) -> None:
+    parser = subparsers.add_parser("plan", help=help_text, description=help_text + ".")
+    parser.add_argument("mission", metavar="MISSION",
+                        help="mission .toml file, or a built-in mission: stt, training, training-nolanes, tunnel")
+    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
+                        help="folder for the plan's files (created; must be empty unless --force)")
+    parser.add_argument("--planner", choices=PLANNERS, default="cc-pomcp", help="planner for the schedule (default cc-pomcp)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    parser.add_argument("--runs", type=int, default=1000,
+                        help="simulated executions for the Monte-Carlo risk estimate (default 1000)")
+    parser.add_argument("--rerun", choices=("save", "spawn", "none"), default="save",
+                        help="save review.rrd (default), also open it in the Rerun viewer, or skip it")
+    parser.add_argument("--simulations", type=int, help="override the planner's simulations per decision")
+    parser.add_argument("--particles", type=int, help="override the planner's belief particles")
+    parser.add_argument("--force", action="store_true", help="write into a non-empty output folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=run)
+
+
+class _Progress:
+    """One tqdm bar per stage, on stderr."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.bar = None
+        self.stage = None
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            self.bar = tqdm(total=total, desc=stage, unit="step" if stage == "nominal run" else "policy",
+                            file=sys.stderr, leave=False)
+        self.bar.total = max(total, done)
+        self.bar.n = done
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def run(args) -> int:
+    from w2l_mission.config import display_path
+    from w2l_mission.errors import input_error
+    from w2l_mission.export import write_all
+    from w2l_mission.outputs import prepare_output_dir
+    from w2l_mission.plan.pipeline import make_plan, median_decision_ms
+    from w2l_mission.plan.report import save_plan_png, write_report
+    from w2l_mission.plan.route import mission_plan
+    from w2l_mission.scenario import load_scenario, resolve_mission
+    from w2l_mission.sim.run import resolve_params
+
+    began = time.perf_counter()
+    if args.seed < 0:
+        raise input_error("--seed", None, f"must be >= 0, got {args.seed}")
+    mission_path = resolve_mission(args.mission)
+    outdir = prepare_output_dir(args.output, force=args.force)
+    scenario = load_scenario(mission_path)
+    if not scenario.grid.crs:
+        raise input_error(display_path(mission_path), "map",
+                          "a synthetic grid has no lon/lat, so it has no mission files; plan a mission with map "
+                          "layers (use `w2l run` or `w2l study` for the synthetic grids)")
+    for note in scenario.notes:
+        print(f"note: {note}", file=sys.stderr)
+    params = resolve_params(args.planner, dict(scenario.planners).get(args.planner))
+    overrides = {k: getattr(args, k) for k in ("simulations", "particles") if getattr(args, k) is not None}
+    if overrides:
+        params = resolve_params(args.planner, replace(params, **overrides), source="command line")
+    progress = _Progress(enabled=not args.quiet and sys.stderr.isatty())
+    try:
+        result = make_plan(scenario, planner=args.planner, seed=args.seed, runs=args.runs, params=params,
+                           keep_particles=args.rerun != "none", progress=progress)
+    finally:
+        progress.close()
+    plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk)
+    written = {key: path.name for key, path in write_all(plan, outdir).items()}
+    save_plan_png(result, route, outdir / "plan.png")
+    written["png"] = "plan.png"
+    if args.rerun != "none":
+        from w2l_mission.review import publish_review
+
+        written["review"] = "review.rrd"
+        publish_review(args.rerun, outdir / "review.rrd", scenario, result.record, schedule=result.schedule)
+    written["report_json"], written["report_md"] = "report.json", "report.md"
+    result.timings_s["total_s"] = time.perf_counter() - began
+    write_report(result, plan, outdir, written)
+
+    risk = result.chosen.risk
+    lo, hi = risk.p_fail_ci95
+    print(f"plan {scenario.name} with {args.planner} (seed {args.seed}): surfaces {len(result.schedule)} times "
+          f"on a {scenario.path_length_m / 1000:.2f} km route ({len(plan.waypoints)} mission waypoints)")
+    print(f"  predicted P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %, "
+          f"{risk.runs} runs): " + ", ".join(f"{k} {v}" for k, v in risk.by_cause.items()))
+    for other in result.baselines:
+        print(f"  vs {other.policy:<14} P(failure) {100 * other.risk.p_fail:5.1f} %, "
+              f"{other.risk.surfacings_mean:5.1f} surfacings")
+    print(f"  median decision {median_decision_ms(result.record):.2f} ms; wrote {display_path(outdir)}/: "
+          + ", ".join(written.values()) + f" in {result.timings_s['total_s']:.1f} s")
+    return 0

@@ -1,0 +1,198 @@
+"""The plan's report: `report.json` (every figure, parameter, seed and version), `report.md` (for a person)
+and `plan.png` (the map with the route and numbered surfacing points)."""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+from dataclasses import asdict
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from w2l_mission import __version__
+from w2l_mission.outputs import atomic_path, write_text_atomic
+from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
+
+VERSIONED = ("numpy", "numba", "shapely", "pyproj", "rasterio", "pyogrio", "rerun-sdk", "matplotlib", "scipy")
+
+
+def _versions() -> dict[str, str]:
+    out = {"w2l-mission": __version__, "python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _finite_or_none(value):
+    return value if isinstance(value, (int, str)) or (isinstance(value, float) and math.isfinite(value)) else None
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return _finite_or_none(float(obj))
+    return obj
+
+
+def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
+    scenario = result.scenario
+    grid = scenario.grid
+    record = result.record
+    surface_points = [{"waypoint": wp.index, "lon": wp.lon, "lat": wp.lat, "eta_s": wp.eta_s,
+                       "cumulative_risk": wp.cumulative_risk} for wp in plan.waypoints if wp.is_surface]
+    mission = scenario.mission
+    return _clean({
+        "mission": {"name": scenario.name, "file": str(mission.source) if mission and mission.source else None,
+                    "start_lonlat": list(mission.start) if mission and mission.start else None,
+                    "goal_lonlat": list(mission.goal) if mission and mission.goal else None,
+                    "start_snap_m": scenario.start_snap_m, "goal_snap_m": scenario.goal_snap_m},
+        "grid": {"rows": grid.height, "cols": grid.width, "cell_size_m": grid.cell_size,
+                 "crs": grid.crs.to_string() if grid.crs is not None else None, "cells": grid.counts()},
+        "path": {"cells": int(len(scenario.path)), "length_m": scenario.path_length_m,
+                 "mission_waypoints": len(plan.waypoints)},
+        "planner": {"name": result.planner, "seed": result.seed,
+                    "params": asdict(_planner_params(result)),
+                    "nominal_run": {"steps": record.steps, "outcome": record.outcome,
+                                    "localizations": record.localizations,
+                                    "cumulative_collision_pct": record.cumulative_collision_pct,
+                                    "median_decision_ms": median_decision_ms(record),
+                                    "seed": record.seed}},
+        "schedule": {"path_indices": result.schedule, "surface_points": surface_points},
+        "risk": result.chosen.to_json(),
+        "comparison": [b.to_json() for b in result.baselines],
+        "vehicle": asdict(scenario.vehicle),
+        "model": asdict(scenario.model),
+        "monte_carlo": {"runs": result.runs, "confidence": 0.95, "interval": "Clopper-Pearson"},
+        "timings_s": result.timings_s,
+        "files": files,
+        "versions": _versions(),
+    })
+
+
+def _planner_params(result: PlanResult):
+    from w2l_mission.sim.run import resolve_params
+
+    params = dict(getattr(result.scenario, "planners", {}) or {}).get(result.planner)
+    return resolve_params(result.planner, params)
+
+
+def _pct(p: float) -> str:
+    return f"{100 * p:.1f} %"
+
+
+def _duration(seconds: float) -> str:
+    minutes, sec = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min" if hours else f"{minutes} min {sec:02d} s"
+
+
+def report_markdown(report: dict) -> str:
+    risk = report["risk"]["risk"]
+    lo, hi = risk["p_fail_ci95"]
+    lines = [
+        f"# Surfacing plan: {report['mission']['name']}",
+        "",
+        f"Planner **{report['planner']['name']}** (seed {report['planner']['seed']}) on a "
+        f"{report['grid']['rows']} x {report['grid']['cols']} grid of {report['grid']['cell_size_m']:g} m cells"
+        + (f" ({report['grid']['crs']})" if report["grid"]["crs"] else "") + ".",
+        f"Route: {report['path']['length_m'] / 1000:.2f} km, {report['path']['cells']} cells, "
+        f"{report['path']['mission_waypoints']} mission waypoints; start moved {report['mission']['start_snap_m']:.0f} m "
+        f"and goal {report['mission']['goal_snap_m']:.0f} m to reach water.",
+        "",
+        f"**Surfaces {len(report['schedule']['surface_points'])} times.** Predicted probability of failure "
+        f"{_pct(risk['p_fail'])} (95 % interval {_pct(lo)} - {_pct(hi)}, {risk['runs']} simulated executions of "
+        f"this fixed schedule): grounding {risk['by_cause']['grounding']}, left the map {risk['by_cause']['left-map']}, "
+        f"surfaced in a no-surface zone {risk['by_cause']['no-surface']}. Expected surfacings "
+        f"{risk['surfacings_mean']:.2f} (the schedule's, plus a fix where the vehicle believes it has arrived but "
+        "has not).",
+        "",
+        "| # | waypoint | lat | lon | ETA | risk so far |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n, point in enumerate(report["schedule"]["surface_points"], 1):
+        lines.append(f"| {n} | {point['waypoint']} | {point['lat']:.6f} | {point['lon']:.6f} | "
+                     f"{_duration(point['eta_s'])} | {_pct(point['cumulative_risk'])} |")
+    lines += [
+        "",
+        "## Compared with other policies on the same map",
+        "",
+        "| policy | P(failure) | 95 % interval | grounding | left map | no-surface | surfacings | duration |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for entry in [report["risk"], *report["comparison"]]:
+        r = entry["risk"]
+        a, b = r["p_fail_ci95"]
+        lines.append(f"| {entry['policy']} | {_pct(r['p_fail'])} | {_pct(a)} - {_pct(b)} | {r['by_cause']['grounding']} | "
+                     f"{r['by_cause']['left-map']} | {r['by_cause']['no-surface']} | {r['surfacings_mean']:.2f} | "
+                     f"{_duration(entry['duration_s'])} |")
+    nominal = report["planner"]["nominal_run"]
+    lines += [
+        "",
+        f"Durations: {report['vehicle']['speed_m_s']:g} m/s, each surfacing {report['vehicle']['surface_time_s']:g} s "
+        f"up and down plus a {report['vehicle']['gps_fix_hold_s']:g} s GPS-fix hold. Static policies m1/m2/m3 "
+        "surface after every 1/2/3 moves; 'never surface' dives to the goal on dead reckoning.",
+        "",
+        f"The schedule came from the planner run along the nominal outcome: {nominal['steps']} steps, "
+        f"median decision {nominal['median_decision_ms']:.2f} ms, belief collision sum "
+        f"{nominal['cumulative_collision_pct']:.1f} %.",
+        "",
+        "Files: " + ", ".join(f"`{name}`" for name in report["files"].values()) + ".",
+        "",
+        "Approximate map data: not for navigation.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_report(result: PlanResult, plan, outdir: Path, files: dict[str, str]) -> dict:
+    report = report_dict(result, plan, files)
+    write_text_atomic(outdir / "report.json", json.dumps(report, indent=1) + "\n")
+    write_text_atomic(outdir / "report.md", report_markdown(report))
+    return report
+
+
+def save_plan_png(result: PlanResult, route: list[int], destination: Path, dpi: int = 150) -> Path:
+    """The map with the path, the mission waypoints `route` (path indices) and the numbered surfacings."""
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    from w2l_mission.geo.picture import cells_xy, draw_map, map_figure
+
+    scenario = result.scenario
+    grid = scenario.grid
+    risk = result.chosen.risk
+    fig, ax = map_figure(grid)
+    try:
+        title = (f"{scenario.name}: {result.planner} surfaces {len(result.schedule)} times, "
+                 f"P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * risk.p_fail_ci95[0]:.1f}-"
+                 f"{100 * risk.p_fail_ci95[1]:.1f} %)")
+        draw_map(ax, grid, scenario.path, title=title)
+        rx, ry = cells_xy(grid, scenario.path[route])
+        ax.plot(rx, ry, "o", color="white", mec="#1f3b73", ms=3.5, zorder=4)
+        if result.schedule:
+            sx, sy = cells_xy(grid, scenario.path[result.schedule])
+            ax.plot(sx, sy, "o", color="#ffd21f", mec="k", mew=1.0, ms=13, zorder=6)
+            for n, (x, y) in enumerate(zip(sx, sy), 1):
+                ax.annotate(str(n), (x, y), ha="center", va="center", fontsize=7, fontweight="bold", zorder=7)
+        handles = list(ax.get_legend().legend_handles) + [
+            Line2D([], [], marker="o", color="white", mec="#1f3b73", ls="", ms=5, label="mission waypoint"),
+            Line2D([], [], marker="o", color="#ffd21f", mec="k", ls="", ms=10, label="surfacing (numbered)"),
+        ]
+        ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
+        fig.tight_layout()
+        with atomic_path(destination) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return destination
