@@ -1,0 +1,114 @@
+"""`w2l study -o OUTDIR`: the planner comparison study (DESIGN §6) over environments and configurations.
+
+    w2l study -o study/                                   # the paper's: 5 planners x 4 environments x 100 runs
+    w2l study --envs tunnel --planners cc-pomcp pomcp --runs 20 --simulations 500 -o quick/
+    w2l study --resume -o study/                           # continue an interrupted study
+    w2l study --dask tcp://scheduler:8786 -o study/        # on an existing Dask cluster
+
+Each finished run is appended to OUTDIR/results.jsonl at once, so an interrupted study loses nothing and
+--resume continues it (with the options it was started with, read from OUTDIR/study.json). The summary
+(summary.csv, summary.md) and figures are written when every run is done. Any run can be replayed on its own
+with the `w2l run` command printed at the end (and in summary.md).
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+
+from w2l_mission.errors import input_error
+
+
+def _names(values):
+    """`--envs a b` and `--envs a,b` both work."""
+    if values is None:
+        return None
+    return [part for value in values for part in value.split(",") if part]
+
+
+def register(subparsers, help_text: str) -> None:
+    parser = subparsers.add_parser("study", help=help_text, description=help_text + ".")
+    parser.add_argument("-o", "--output", default=None, metavar="OUTDIR", help="study folder (created; required)")
+    parser.add_argument("--envs", nargs="+", default=None, metavar="ENV",
+                        help="environments (default: training training-nolanes tunnel stt)")
+    parser.add_argument("--planners", nargs="+", default=None, metavar="CONFIG",
+                        help="planner configurations (default: the paper's cc-pomcp pomcp m1 m2 m3; "
+                             "--list-planners shows them all)")
+    parser.add_argument("--runs", default=None, help="runs per environment and planner (default 100)")
+    parser.add_argument("--seed", default=None, help="study seed (default 0); every run's seed derives from it")
+    parser.add_argument("--simulations", default=None, help="override every planner's simulations per decision")
+    parser.add_argument("--particles", default=None, help="override every planner's particles")
+    parser.add_argument("--jobs", default=None, help="parallel worker processes (default: every core)")
+    parser.add_argument("--dask", default=None, metavar="ADDRESS",
+                        help="run on an existing dask.distributed scheduler (e.g. tcp://host:8786)")
+    parser.add_argument("--dask-timeout", dest="dask_timeout", default="10",
+                        help="seconds to wait for the Dask scheduler (default 10)")
+    parser.add_argument("--resume", action="store_true", help="continue the study in OUTDIR")
+    parser.add_argument("--force", action="store_true", help="start over in a non-empty OUTDIR (replaces the study's files)")
+    parser.add_argument("--no-figures", dest="figures", action="store_false", help="skip the figures")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    parser.add_argument("--list-planners", dest="list_planners", action="store_true",
+                        help="list the planner configurations and exit")
+    parser.set_defaults(handler=handle)
+
+
+def _whole(text, option: str, minimum: int):
+    if text is None:
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        raise input_error(option, None, f"expected a whole number, got {text!r}") from None
+    if value < minimum:
+        raise input_error(option, None, f"must be >= {minimum}, got {value}")
+    return value
+
+
+def handle(args) -> int:
+    from w2l_mission.sim.configs import CONFIGS
+    from w2l_mission.sim.study import DEFAULT_RUNS, make_spec, replay_command, run_study, spec_from_manifest
+
+    if args.list_planners:
+        for name, config in CONFIGS.items():
+            overrides = ", ".join(f"{k}={v!r}" for k, v in config.overrides.items())
+            print(f"{name:14s} {config.planner:9s} {config.description}" + (f" [{overrides}]" if overrides else ""))
+        return 0
+    if args.output is None:
+        raise input_error("-o/--output", None, "give the study folder, e.g. -o study/")
+    if args.resume and args.force:
+        raise input_error("--resume", None, "--resume continues a study, --force starts it over: give one")
+    given = {"envs": _names(args.envs), "configs": _names(args.planners), "runs": _whole(args.runs, "--runs", 1),
+             "seed": _whole(args.seed, "--seed", 0), "simulations": _whole(args.simulations, "--simulations", 1),
+             "particles": _whole(args.particles, "--particles", 1)}
+    jobs = _whole(args.jobs, "--jobs", 1)
+    try:
+        timeout = float(args.dask_timeout)
+    except ValueError:
+        raise input_error("--dask-timeout", None, f"expected seconds, got {args.dask_timeout!r}") from None
+    if not timeout > 0:
+        raise input_error("--dask-timeout", None, f"must be > 0, got {args.dask_timeout}")
+
+    # On --resume the options not given come from the study's own record; given ones must match it
+    # (run_study says which differs).
+    stored = spec_from_manifest(args.output) if args.resume else None
+    if stored is not None:
+        base = {"envs": list(stored.envs), "configs": list(stored.configs), "runs": stored.runs,
+                "seed": stored.seed, "simulations": stored.simulations, "particles": stored.particles}
+        given = {k: (base[k] if v is None else v) for k, v in given.items()}
+    else:
+        given["runs"] = DEFAULT_RUNS if given["runs"] is None else given["runs"]
+        given["seed"] = 0 if given["seed"] is None else given["seed"]
+    spec = make_spec(**given)
+    command = "w2l study " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["study"] else None
+    result = run_study(spec, args.output, jobs=jobs, dask=args.dask, dask_timeout_s=timeout, resume=args.resume,
+                       force=args.force, progress=args.progress, figures=args.figures, command=command)
+    if len(result.lines) < spec.runs * len(spec.envs) * len(spec.configs):
+        return 1
+    print(f"study: {len(result.lines)} runs ({result.executed} now, {result.resumed} resumed) in "
+          f"{result.wall_s:.1f} s; summary in {result.outdir / 'summary.md'}")
+    for m in result.metrics:
+        print(f"  {m.env:17s} {m.config:10s} success {100 * m.success_rate:5.1f} %  failure {100 * m.failure_rate:5.1f} %"
+              f"  localizations {m.localizations_mean:5.1f}  collision {m.collision_pct_mean:6.1f} %")
+    if result.lines:
+        print(f"replay a run, e.g.: {replay_command(result.lines[0], spec, result.outdir)}")
+    return 0

@@ -1,0 +1,114 @@
+"""Named planner configurations for the study: a name -> (base planner, PlannerParams overrides, description).
+
+The study compares *configurations*, not bare planners, so that a variant (say `cc-pomcp+`, CC-POMCP with
+other parameters) is one entry in `CONFIGS` and nothing else changes: the runner, the seeds (derived from the
+configuration's name), the metrics, the figures and the replay command all follow from the entry.
+
+The five paper planners are entries with no overrides: they run with the mission's parameters for their
+base planner, which are the paper's unless the mission file sets others (DESIGN §3), exactly what `w2l run`
+uses, so a study run can be replayed with `w2l run`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from types import MappingProxyType
+
+from w2l_mission.errors import input_error
+from w2l_mission.params import PLANNERS, PlannerParams, paper_params
+
+# PlannerParams fields `w2l run` can set from its command line, and the option that sets each: a run of a
+# configuration whose overrides stay within these can be replayed with `w2l run`; others need the API.
+RUN_OPTIONS = {"simulations": "--simulations", "particles": "--particles", "depth": "--depth", "c_hat": "--c-hat"}
+
+_PARAM_FIELDS = tuple(f.name for f in fields(PlannerParams) if f.name != "name")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """One planner configuration of the study."""
+
+    name: str
+    planner: str                                  # base planner, one of params.PLANNERS
+    overrides: Mapping[str, object] = field(default_factory=dict)   # PlannerParams field -> value
+    description: str = ""
+
+    def params(self, base: PlannerParams | None = None, **study_overrides) -> PlannerParams:
+        """The parameters this configuration runs with: `base` (the mission's for the base planner; the
+        paper's when None), then this configuration's overrides, then the study-wide ones (e.g. reduced
+        simulations for a quick study); checked, one-line W2LError on a bad value."""
+        from w2l_mission.sim.run import resolve_params
+
+        params = base if base is not None else paper_params(self.planner)
+        changes = {**dict(self.overrides), **{k: v for k, v in study_overrides.items() if v is not None}}
+        params = replace(params, name=self.planner, **changes)
+        return resolve_params(self.planner, params, source=f"planner configuration {self.name!r}")
+
+    def to_json(self) -> dict:
+        return {"planner": self.planner, "overrides": {k: _json_value(v) for k, v in self.overrides.items()},
+                "description": self.description}
+
+
+def _json_value(value):
+    # JSON has no infinity; POMCP's budget is inf. Write it as a string that float() reads back.
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+def _check(config: PlannerConfig) -> PlannerConfig:
+    if config.planner not in PLANNERS:
+        raise ValueError(f"configuration {config.name!r}: unknown base planner {config.planner!r}")
+    unknown = set(config.overrides) - set(_PARAM_FIELDS)
+    if unknown:
+        raise ValueError(f"configuration {config.name!r}: unknown PlannerParams field(s) {sorted(unknown)}; "
+                         f"allowed: {', '.join(_PARAM_FIELDS)}")
+    if not config.name or "," in config.name or any(c.isspace() for c in config.name):
+        raise ValueError(f"configuration name {config.name!r} must be non-empty, without spaces or commas")
+    return config
+
+
+_REGISTRY: dict[str, PlannerConfig] = {}
+
+
+def register_config(name: str, planner: str, overrides: Mapping[str, object] | None = None,
+                    description: str = "") -> PlannerConfig:
+    """Add a configuration to the registry (a programming error, ValueError, for a bad entry)."""
+    if name in _REGISTRY:
+        raise ValueError(f"configuration {name!r} is already registered")
+    config = _check(PlannerConfig(name, planner, MappingProxyType(dict(overrides or {})), description))
+    _REGISTRY[name] = config
+    return config
+
+
+# The paper's five planners (DESIGN §3): the default study.
+register_config("cc-pomcp", "cc-pomcp", description="CC-POMCP, paper parameters (c_hat = 0.10)")
+register_config("pomcp", "pomcp", description="POMCP, paper parameters (no cost constraint)")
+register_config("m1", "m1", description="static: move 1, localize; repeat")
+register_config("m2", "m2", description="static: move 2, localize; repeat")
+register_config("m3", "m3", description="static: move 3, localize; repeat")
+
+PAPER_CONFIGS = ("cc-pomcp", "pomcp", "m1", "m2", "m3")
+
+# Read-only view of the registry for callers.
+CONFIGS: Mapping[str, PlannerConfig] = MappingProxyType(_REGISTRY)
+
+
+def get_config(name: str, source: str = "--planners") -> PlannerConfig:
+    """The configuration called `name`, or a one-line W2LError listing the known ones."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise input_error(source, None, f"unknown planner configuration {name!r}; choose from "
+                                        f"{', '.join(_REGISTRY)}") from None
+
+
+def replayable_with_run(config: PlannerConfig) -> bool:
+    """Whether `w2l run` can express this configuration's overrides with its options."""
+    return set(config.overrides) <= set(RUN_OPTIONS)
+
+
+__all__ = ["PlannerConfig", "CONFIGS", "PAPER_CONFIGS", "RUN_OPTIONS", "register_config", "get_config",
+           "replayable_with_run"]
