@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from w2l_mission.commands._options import add_mission_argument, add_output_arguments
 from w2l_mission.config import display_path
 from w2l_mission.geo.grid import CLASS_NAMES, GridMap
 from w2l_mission.outputs import prepare_output_dir, write_text_atomic
@@ -20,11 +21,8 @@ from w2l_mission.outputs import prepare_output_dir, write_text_atomic
 
 def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("grid", help=help_text, description=help_text + ".")
-    parser.add_argument("mission", metavar="MISSION",
-                        help="mission .toml file, or a built-in mission: stt, training, training-nolanes, tunnel")
-    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
-                        help="folder for grid.tif, grid.png and path.geojson (created; must be empty unless --force)")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty output folder")
+    add_mission_argument(parser)
+    add_output_arguments(parser, "grid.tif, grid.png and path.geojson")
     parser.set_defaults(handler=run)
 
 

@@ -11,15 +11,14 @@ import sys
 import time
 from dataclasses import replace
 
+from w2l_mission.commands._options import add_mission_argument, add_output_arguments
 from w2l_mission.params import PLANNERS
 
 
 def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("plan", help=help_text, description=help_text + ".")
-    parser.add_argument("mission", metavar="MISSION",
-                        help="mission .toml file, or a built-in mission: stt, training, training-nolanes, tunnel")
-    parser.add_argument("-o", "--output", required=True, metavar="OUTDIR",
-                        help="folder for the plan's files (created; must be empty unless --force)")
+    add_mission_argument(parser)
+    add_output_arguments(parser, "the plan's files")
     parser.add_argument("--planner", choices=PLANNERS, default="cc-pomcp", help="planner for the schedule (default cc-pomcp)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--runs", type=int, default=1000,
@@ -28,7 +27,6 @@ def register(subparsers, help_text: str) -> None:
                         help="save review.rrd (default), also open it in the Rerun viewer, or skip it")
     parser.add_argument("--simulations", type=int, help="override the planner's simulations per decision")
     parser.add_argument("--particles", type=int, help="override the planner's belief particles")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty output folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
 

@@ -12,14 +12,14 @@ import math
 import sys
 from dataclasses import replace
 
+from w2l_mission.commands._options import add_mission_argument, whole_number
 from w2l_mission.errors import input_error
 from w2l_mission.params import ONLINE_PLANNERS, PLANNERS
 
 
 def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("run", help=help_text, description=help_text + ".")
-    parser.add_argument("mission", metavar="MISSION",
-                        help="mission .toml file, or a built-in mission: stt, training, training-nolanes, tunnel")
+    add_mission_argument(parser)
     parser.add_argument("--planner", default="cc-pomcp", metavar="{" + ",".join(PLANNERS) + "}",
                         help="high-level planner (default cc-pomcp)")
     parser.add_argument("--seed", default="0", help="random seed of the run (default 0): same seed, same run")
@@ -34,20 +34,6 @@ def register(subparsers, help_text: str) -> None:
     parser.set_defaults(handler=handle)
 
 
-def _whole(args, name: str, minimum: int):
-    text = getattr(args, name)
-    if text is None:
-        return None
-    option = "--" + name.replace("_", "-")
-    try:
-        value = int(text)
-    except ValueError:
-        raise input_error(option, None, f"expected a whole number, got {text!r}") from None
-    if value < minimum:
-        raise input_error(option, None, f"must be >= {minimum}, got {value}")
-    return value
-
-
 def overridden_params(scenario, args):
     """The planner's parameters: the mission's, then the command-line overrides, checked."""
     from w2l_mission.sim.run import resolve_params
@@ -58,7 +44,7 @@ def overridden_params(scenario, args):
     params = resolve_params(args.planner, base, source="--planner")
     changes = {}
     for name, minimum in (("simulations", 1), ("particles", 1), ("depth", 1)):
-        value = _whole(args, name, minimum)
+        value = whole_number(getattr(args, name), "--" + name.replace("_", "-"), minimum)
         if value is not None:
             changes[name] = value
     if args.c_hat is not None:
@@ -98,8 +84,8 @@ def handle(args) -> int:
     from w2l_mission.scenario import load_scenario, resolve_mission
     from w2l_mission.sim.run import run_scenario
 
-    seed = _whole(args, "seed", 0)
-    max_steps = _whole(args, "max_steps", 1)
+    seed = whole_number(args.seed, "--seed", 0)
+    max_steps = whole_number(args.max_steps, "--max-steps", 1)
     if args.planner not in PLANNERS:
         raise input_error("--planner", None, f"unknown planner {args.planner!r}; choose one of {', '.join(PLANNERS)}")
     scenario = load_scenario(resolve_mission(args.mission))

@@ -155,15 +155,24 @@ def map_figure(grid: GridMap, width_in: float = 9.0):
     return fig, ax
 
 
-def save_map_png(grid: GridMap, destination: str | Path, path=None, dpi: int = 150, **kwargs) -> Path:
-    """Draw the grid (see `draw_map`) into a PNG, written atomically."""
+def save_figure(fig, destination: str | Path, dpi: int = 150) -> Path:
+    """Lay out and write `fig` atomically (format from the file's suffix), then close it."""
     destination = Path(destination)
-    fig, ax = map_figure(grid)
     try:
-        draw_map(ax, grid, path, **kwargs)
         fig.tight_layout()
         with atomic_path(destination) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
+            fig.savefig(tmp, dpi=dpi, format=destination.suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)
     return destination
+
+
+def save_map_png(grid: GridMap, destination: str | Path, path=None, dpi: int = 150, **kwargs) -> Path:
+    """Draw the grid (see `draw_map`) into a PNG, written atomically."""
+    fig, ax = map_figure(grid)
+    try:
+        draw_map(ax, grid, path, **kwargs)
+    except BaseException:
+        plt.close(fig)
+        raise
+    return save_figure(fig, destination, dpi)

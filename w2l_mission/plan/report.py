@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from w2l_mission import __version__
-from w2l_mission.outputs import atomic_path, write_text_atomic
+from w2l_mission.outputs import write_text_atomic
 from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
 
 VERSIONED = ("numpy", "numba", "shapely", "pyproj", "rasterio", "pyogrio", "rerun-sdk", "matplotlib", "scipy")
@@ -167,7 +167,7 @@ def save_plan_png(result: PlanResult, route: list[int], destination: Path, dpi: 
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    from w2l_mission.geo.picture import cells_xy, draw_map, map_figure
+    from w2l_mission.geo.picture import cells_xy, draw_map, map_figure, save_figure
 
     scenario = result.scenario
     grid = scenario.grid
@@ -190,9 +190,7 @@ def save_plan_png(result: PlanResult, route: list[int], destination: Path, dpi: 
             Line2D([], [], marker="o", color="#ffd21f", mec="k", ls="", ms=10, label="surfacing (numbered)"),
         ]
         ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.85)
-        fig.tight_layout()
-        with atomic_path(destination) as tmp:
-            fig.savefig(tmp, dpi=dpi, format="png")
-    finally:
+    except BaseException:
         plt.close(fig)
-    return destination
+        raise
+    return save_figure(fig, destination, dpi)
