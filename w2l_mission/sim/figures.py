@@ -135,7 +135,7 @@ def heatmap_figure(env: str, metrics: Sequence[CellMetrics], scenario, outdir: P
         if total:
             shown = np.ma.masked_equal(counts, 0)
             image = ax.imshow(shown, extent=grid_extent(grid), origin="upper", interpolation="nearest",
-                              cmap="magma_r", norm=LogNorm(vmin=1, vmax=max(counts.max(), 2)), zorder=6, alpha=0.9)
+                              cmap="viridis", norm=LogNorm(vmin=1, vmax=max(counts.max(), 2)), zorder=6, alpha=0.9)
             bar = fig.colorbar(image, ax=ax, fraction=0.046, pad=0.02)
             # Plain counts (1, 2, 5, 10, ...) rather than the log axis's 2 x 10^0.
             bar.ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))

@@ -394,6 +394,7 @@ class StudyResult:
     wall_s: float              # this session
     total_wall_s: float        # every session of this study
     figures: list[Path] = field(default_factory=list)
+    sessions: list[dict] = field(default_factory=list)   # from study.json: wall_s, executed, executor
 
 
 def _load_manifest(outdir: Path) -> dict | None:
@@ -541,7 +542,8 @@ def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, d
     metrics = met.compute_metrics(all_lines, spec.envs, spec.configs)
     total_wall = sum(s["wall_s"] for s in manifest["sessions"])
     result = StudyResult(outdir=outdir, spec=spec, lines=all_lines, metrics=metrics, executed=executed,
-                         resumed=len(done), wall_s=wall, total_wall_s=total_wall)
+                         resumed=len(done), wall_s=wall, total_wall_s=total_wall,
+                         sessions=list(manifest["sessions"]))
     if len(all_lines) < len(tasks):
         say(f"{len(tasks) - len(all_lines)} runs still to do; continue with --resume")
         return result
@@ -603,9 +605,11 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
     overrides = {k: v for k, v in (("simulations", spec.simulations), ("particles", spec.particles)) if v is not None}
     lines.append(f"- overrides: {', '.join(f'{k} = {v}' for k, v in overrides.items())}" if overrides
                  else "- parameters: each mission's (the paper's, DESIGN §3)")
-    lines.append(f"- wall time: {_duration(result.total_wall_s)} in total"
-                 + (f" over {result.resumed and 'several sessions' or 'one session'}"
-                    f" (this session {_duration(result.wall_s)}, {result.executed} runs)"))
+    sessions = result.sessions
+    lines.append(f"- wall time of the runs: {_duration(result.total_wall_s)}"
+                 + (f" on {sessions[0]['executor']}" if len(sessions) == 1 else
+                    f" over {len(sessions)} sessions (" + ", ".join(f"{_duration(s['wall_s'])} for {s['executed']} runs"
+                                                            for s in sessions) + ")"))
     lines += ["", f"Rates in % of runs; ± is one standard deviation over runs; **>** marks a mean cumulative "
               f"collision percentage above the {met.THRESHOLD_PCT:g} % threshold; 'runs > 10 %' is the share of "
               "runs above it. Decision time: median / 90th percentile over every decision (ms).", "",
