@@ -16,15 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from _common import cpu_name  # benchmarks/ is on sys.path when run as a script
 
 
 def _plan(cache_dir: str, out: Path) -> float:
@@ -43,7 +35,7 @@ def main() -> None:
         cache, out = os.path.join(tmp, "numba-cache"), Path(tmp) / "out"
         cold = _plan(cache, out)
         warm = [_plan(cache, out) for _ in range(args.repeat)]
-    print(f"w2l plan stt (1,000 Monte-Carlo runs, paper parameters, review.rrd); {_cpu()}, Python {platform.python_version()}")
+    print(f"w2l plan stt (1,000 Monte-Carlo runs, paper parameters, review.rrd); {cpu_name()}, Python {platform.python_version()}")
     print(f"{'run':<34}{'wall s':>10}")
     print("-" * 44)
     print(f"{'first (empty numba cache)':<34}{cold:>10.2f}")

@@ -27,6 +27,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from _common import cpu_name  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 STARTUP_SNIPPET = """
 import time
@@ -39,16 +40,6 @@ run_once(scenario.grid.classes, scenario.path, scenario.direction, planner="cc-p
 t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def startup(mission: str, cache_dir: str) -> tuple[float, float, float]:

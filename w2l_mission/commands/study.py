@@ -16,6 +16,7 @@ from __future__ import annotations
 import shlex
 import sys
 
+from w2l_mission.commands._options import whole_number
 from w2l_mission.errors import input_error
 
 
@@ -52,18 +53,6 @@ def register(subparsers, help_text: str) -> None:
     parser.set_defaults(handler=handle)
 
 
-def _whole(text, option: str, minimum: int):
-    if text is None:
-        return None
-    try:
-        value = int(text)
-    except ValueError:
-        raise input_error(option, None, f"expected a whole number, got {text!r}") from None
-    if value < minimum:
-        raise input_error(option, None, f"must be >= {minimum}, got {value}")
-    return value
-
-
 def handle(args) -> int:
     from w2l_mission.sim.configs import CONFIGS
     from w2l_mission.sim.study import DEFAULT_RUNS, make_spec, replay_command, run_study, spec_from_manifest
@@ -77,10 +66,10 @@ def handle(args) -> int:
         raise input_error("-o/--output", None, "give the study folder, e.g. -o study/")
     if args.resume and args.force:
         raise input_error("--resume", None, "--resume continues a study, --force starts it over: give one")
-    given = {"envs": _names(args.envs), "configs": _names(args.planners), "runs": _whole(args.runs, "--runs", 1),
-             "seed": _whole(args.seed, "--seed", 0), "simulations": _whole(args.simulations, "--simulations", 1),
-             "particles": _whole(args.particles, "--particles", 1)}
-    jobs = _whole(args.jobs, "--jobs", 1)
+    given = {"envs": _names(args.envs), "configs": _names(args.planners), "runs": whole_number(args.runs, "--runs", 1),
+             "seed": whole_number(args.seed, "--seed", 0), "simulations": whole_number(args.simulations, "--simulations", 1),
+             "particles": whole_number(args.particles, "--particles", 1)}
+    jobs = whole_number(args.jobs, "--jobs", 1)
     try:
         timeout = float(args.dask_timeout)
     except ValueError:
