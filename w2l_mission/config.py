@@ -230,6 +230,8 @@ PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
     "nu": ("(root tolerance)", "float", {"minimum": 0}),
     "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
     "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
+    "fix_outside_no_surface": ("(0 = paper, 1 = no planned fix in a no-surface zone)", "int", {"minimum": 0}),
+    "expected_cost_budget": ("(0 = paper, 1 = charge c_hat with the expected cost)", "int", {"minimum": 0}),
 }
 
 

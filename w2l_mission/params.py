@@ -47,7 +47,21 @@ class PlannerParams:
     nu: float = 1.0                   # root mixture tolerance
     tau: float = 0.0                  # Slater margin for lambda_max; 0 = use c_hat
     lambda_init: float = 0.0
+    # Two departures from the paper (docs/THRESHOLD.md), off by default (0 = the paper's behaviour):
+    fix_outside_no_surface: int = 0   # 1 = localize is not an action where the dead-reckoned cell is NO_SURFACE
+    expected_cost_budget: int = 0     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
 
+
+# `cc-pomcp+` (docs/THRESHOLD.md): CC-POMCP whose constraint bounds the probability of failure over the whole
+# run, the quantity the study's cumulative collision percentage measures.
+IMPROVED_CC_POMCP_OVERRIDES = {
+    "gamma": 1.0,                  # undiscounted: the cost return is a probability and c_hat is not inflated
+    "depth": 16,                   # the horizon spans ENV-TUNNEL's 15 moves between safe fixes
+    "alpha": 1.0,                  # lambda reacts within one decision
+    "kappa": 500.0,                # exploration kept commensurate with Q_R - lambda Q_C once lambda is large
+    "fix_outside_no_surface": 1,   # no exploratory fixes in lanes that bias the tree's cost values
+    "expected_cost_budget": 1,     # the budget pays the belief's expected cost of every real step
+}
 
 PAPER_PLANNER_PARAMS = {
     "cc-pomcp": PlannerParams(),

@@ -16,8 +16,14 @@ available: it would observe the same cell again, so it buys nothing towards the 
 probability and costs r_localize; a discounted, depth-limited search still likes it, because it pushes a
 risky stretch (a lane ahead) one step further beyond the horizon, and without this rule CC-POMCP at the
 paper's parameters surfaces on the spot for ever in front of a lane (found on ENV-TRAINING). With GPS noise a
-repeated fix does add information, so it stays available. Rewards: r_move per move, r_localize per localize, r_goal on arrival, r_fail
-on failure; cost 1 on entering failure.
+repeated fix does add information, so it stays available. With the planner parameter
+`fix_outside_no_surface` = 1 (off at the paper's parameters), localize is also unavailable where the
+dead-reckoned cell is NO_SURFACE: the vehicle knows where it believes it is, and a fix planned inside a lane
+is one no sane policy takes; without the rule the search's forced first try of every action at every node
+surfaces in the lane over and over on a lane crossing, and those exploratory failures, averaged into the
+cost values above them, make crossing look far riskier than it is (docs/THRESHOLD.md).
+Rewards: r_move per move, r_localize per localize, r_goal on arrival, r_fail on failure; cost 1 on entering
+failure.
 
 Rollout policy beyond the tree (documented choice): the nominal LLP behaviour -- keep moving, localize only
 when move is unavailable (the dead-reckoned cell is the goal). It never surfaces by chance, so a leaf's value is the risk of continuing blind;
@@ -52,8 +58,8 @@ CAUSE_NAMES = {CAUSE_NONE: None, CAUSE_GROUNDING: "grounding", CAUSE_LEFT_MAP: "
 MI_H, MI_W, MI_GOAL_R, MI_GOAL_C = 0, 1, 2, 3
 MI_HEADER = 4
 # mf layout
-MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA = range(8)
-MF_SIZE = 8
+MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS = range(9)
+MF_SIZE = 9
 STEPS_NB = np.ascontiguousarray(STEPS, dtype=np.int64)  # a small global array, frozen into the code
 
 
@@ -109,7 +115,8 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
                          direction.astype(np.int64).ravel()])
     sigma_cells = model.gps_noise_m / cell_size if cell_size > 0 else 0.0
     mf = np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal, planner.r_move,
-                   planner.r_localize, planner.r_fail, sigma_cells], np.float64)
+                   planner.r_localize, planner.r_fail, sigma_cells,
+                   float(planner.fix_outside_no_surface)], np.float64)
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
                 planner.r_localize, planner.r_localize + planner.r_fail)
     return AUVModel(mi=mi, mf=mf, shape=(h, w), goal=(gr, gc), r_min=min(outcomes), r_max=max(outcomes))
@@ -148,8 +155,11 @@ def move_available(state, mi):
 
 
 @njit(cache=True, nogil=True)
-def localize_available(state, mf):
-    """Not straight after an exact fix (see the module docstring); always with GPS noise."""
+def localize_available(state, mi, mf):
+    """Not straight after an exact fix (see the module docstring); always with GPS noise. With
+    `fix_outside_no_surface`, also not where the dead-reckoned cell is NO_SURFACE (see the module docstring)."""
+    if mf[MF_FIX_OUTSIDE_NS] > 0.0 and cell_class(mi, state[DR], state[DC]) == NO_SURFACE:
+        return False
     return state[FIXED] == 0 or mf[MF_GPS_SIGMA] > 0.0
 
 
@@ -230,7 +240,7 @@ def auv_rollout(state, steps_left, gamma, mi, mf):
     for _ in range(steps_left):
         if move_available(state, mi):
             action = MOVE
-        elif localize_available(state, mf):
+        elif localize_available(state, mi, mf):
             action = LOCALIZE
         else:
             break  # stuck (cannot happen with exact fixes: a fix puts the dead-reckoned cell on a route)
@@ -254,7 +264,7 @@ def auv_legal(state, mi, mf):
     mask = np.int64(0)
     if move_available(state, mi):
         mask |= np.int64(1 << MOVE)
-    if localize_available(state, mf) or mask == 0:
+    if localize_available(state, mi, mf) or mask == 0:
         mask |= np.int64(1 << LOCALIZE)
     return mask
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.errors import input_error
 from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, PlannerParams
-from w2l_mission.pomdp.search import search, update_c_hat
+from w2l_mission.pomdp.search import expected_immediate_cost, search, update_c_hat
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,10 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
         value = getattr(params, name)
         if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
             raise bad(name, f"must be a finite number >= 0, got {value!r}")
+    for name in ("fix_outside_no_surface", "expected_cost_budget"):
+        value = getattr(params, name)
+        if not isinstance(value, (bool, int, np.integer)) or value not in (0, 1):
+            raise bad(name, f"must be 0 (the paper's behaviour) or 1, got {value!r}")
     for name in ("r_goal", "r_localize", "r_fail", "r_move"):
         value = getattr(params, name)
         if not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -83,6 +87,7 @@ class Decision:
     root_n: np.ndarray = field(repr=False)
     root_qr: np.ndarray = field(repr=False)
     root_qc: np.ndarray = field(repr=False)
+    expected_cost: float = math.nan   # C(b, action), computed only when the budget is charged with it
 
     @property
     def mixed(self) -> bool:
@@ -126,12 +131,24 @@ class OnlinePlanner:
             int(p.depth), float(p.gamma), float(p.kappa), self.constrained, self.lam, self.lam_max,
             float(p.alpha), self.c_hat, float(p.nu), self._n, self._qr, self._qc)
         self.lam = lam
+        expected = math.nan
+        if self.constrained and p.expected_cost_budget:
+            expected = float(expected_immediate_cost(pr.step, pr.mi, pr.mf, particles, int(action)))
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                        self._n.copy(), self._qr.copy(), self._qc.copy())
+                        self._n.copy(), self._qr.copy(), self._qc.copy(), expected)
 
     def observe(self, decision: Decision, cost: float) -> None:
-        """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is)."""
+        """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).
+
+        `cost` is what the real step cost the vehicle (the paper's c_t). With `expected_cost_budget` the
+        budget is charged with the belief's expected immediate cost C(b, a) of the played action instead
+        (`Decision.expected_cost`, computed from the root particles in `decide`): in the belief MDP that
+        CC-POMCP plans on, that is the step's cost. A vehicle that is still running has always paid c_t = 0,
+        so charging c_t never spends the budget on the risk a surviving run took (docs/THRESHOLD.md).
+        """
         if not self.constrained:
             return
+        if self.params.expected_cost_budget and not math.isnan(decision.expected_cost):
+            cost = decision.expected_cost
         self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.gamma), decision.mixed,
                                         decision.p_played, float(decision.root_qc[decision.other])))

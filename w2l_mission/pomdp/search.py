@@ -28,6 +28,8 @@ over by the caller.
 
 The small pieces (UCB choice, root mixture, lambda and budget updates) are separate compiled functions so
 that they can be tested against DESIGN §3's formulas on hand-made statistics.
+`expected_immediate_cost` gives the belief's immediate cost C(b, a) of a real step, for a planner that
+charges its budget with it (`PlannerParams.expected_cost_budget`, docs/THRESHOLD.md).
 """
 
 from __future__ import annotations
@@ -170,6 +172,28 @@ def _find_child(edge_head, edge_obs, edge_child, edge_next, node, action, obs):
             return edge_child[e]
         e = edge_next[e]
     return -1
+
+
+EXPECTED_COST_SIG = types.float64(STEP_T, MI_T, MF_T, types.int64[:, ::1], types.int64)
+
+
+@njit(EXPECTED_COST_SIG, cache=True, nogil=True)
+def expected_immediate_cost(step, mi, mf, particles, action):
+    """C(b, a): the mean immediate cost of `action` over the belief's particles, one model step each.
+
+    In the belief MDP on which CC-POMCP plans, this -- not the cost the real system happened to pay -- is the
+    immediate cost of a real step; for the AUV it is the fraction of particles that fail on it (DESIGN §6's
+    failed-particle fraction). Draws from numba's stream, so call it only where that is wanted.
+    """
+    n_particles, state_dim = particles.shape
+    state = np.empty(state_dim, np.int64)
+    total = 0.0
+    for k in range(n_particles):
+        for i in range(state_dim):
+            state[i] = particles[k, i]
+        r, c, obs, terminal = step(state, action, mi, mf)
+        total += c
+    return total / n_particles
 
 
 # --- the search -----------------------------------------------------------------------------------------

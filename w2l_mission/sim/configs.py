@@ -89,6 +89,11 @@ register_config("pomcp", "pomcp", description="POMCP, paper parameters (no cost 
 register_config("m1", "m1", description="static: move 1, localize; repeat")
 register_config("m2", "m2", description="static: move 2, localize; repeat")
 register_config("m3", "m3", description="static: move 3, localize; repeat")
+# The improved CC-POMCP of docs/THRESHOLD.md; its overrides live beside the paper's parameters in params.py.
+from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES  # noqa: E402
+
+register_config("cc-pomcp+", "cc-pomcp", IMPROVED_CC_POMCP_OVERRIDES,
+                description="CC-POMCP bounding the run's failure probability, c_hat = 0.10 (docs/THRESHOLD.md)")
 
 PAPER_CONFIGS = ("cc-pomcp", "pomcp", "m1", "m2", "m3")
 

@@ -1,0 +1,211 @@
+"""The `cc-pomcp+` departures from the paper (docs/THRESHOLD.md): the parameters that switch them on, that
+their defaults leave the paper's CC-POMCP exactly as it was, the no-fix-in-a-lane rule, the belief's expected
+immediate cost C(b, a), and the budget charged with it."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from w2l_mission.errors import W2LError
+from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT, GridMap
+from w2l_mission.geo.path import astar_path, direction_field
+from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, paper_params
+from w2l_mission.pomdp.model import (
+    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, STATE_DIM, auv_legal, auv_problem, auv_step, build_model, initial_state,
+)
+from w2l_mission.pomdp.planner import Decision, OnlinePlanner, check_planner_params
+from w2l_mission.pomdp.search import expected_immediate_cost, seed_numba
+from w2l_mission.sim.run import run_once
+
+PAPER = paper_params("cc-pomcp")
+PLUS = replace(PAPER, **IMPROVED_CC_POMCP_OVERRIDES)
+EXACT = ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0, reinvigoration=0.0)
+
+
+def lane_corridor(params=PAPER, model=EXACT):
+    """1 x 8 corridor heading right, cells 3-4 a lane: start col 0, goal col 7."""
+    classes = np.zeros((1, 8), np.int8)
+    classes[0, 3:5] = NO_SURFACE
+    direction = np.full(classes.shape, RIGHT, np.int8)
+    direction[0, -1] = NO_DIRECTION
+    return build_model(classes, direction, (0, 7), model, params)
+
+
+def state_at(true_cell, dr_cell, fixed=0):
+    s = initial_state(dr_cell)
+    s[0], s[1] = true_cell
+    s[5] = fixed
+    return s
+
+
+# --- parameters ----------------------------------------------------------------------------------------
+def test_defaults_are_the_papers_behaviour():
+    assert PlannerParams().fix_outside_no_surface == 0 and PlannerParams().expected_cost_budget == 0
+    for planner in ("cc-pomcp", "pomcp"):
+        p = paper_params(planner)
+        assert p.fix_outside_no_surface == 0 and p.expected_cost_budget == 0
+    assert lane_corridor().mf[MF_FIX_OUTSIDE_NS] == 0.0
+    assert lane_corridor(PLUS).mf[MF_FIX_OUTSIDE_NS] == 1.0
+
+
+def test_improved_overrides_are_valid_and_keep_the_threshold():
+    assert check_planner_params(PLUS) is PLUS
+    assert PLUS.c_hat == PAPER.c_hat == 0.10
+    assert PLUS.gamma == 1.0 and PLUS.depth >= 15  # ENV-TUNNEL: 15 moves between safe fixes
+
+
+@pytest.mark.parametrize("name", ["fix_outside_no_surface", "expected_cost_budget"])
+@pytest.mark.parametrize("value", [2, -1, 0.5, "1", None])
+def test_switches_must_be_0_or_1(name, value):
+    with pytest.raises(W2LError, match=name):
+        check_planner_params(replace(PAPER, **{name: value}))
+
+
+@pytest.mark.parametrize("value", [0, 1, True, False])
+def test_switches_accept_0_1_and_bools(value):
+    check_planner_params(replace(PAPER, fix_outside_no_surface=value, expected_cost_budget=value))
+
+
+def test_mission_file_rules_cover_the_new_fields():
+    from w2l_mission.config import PLANNER_RULES
+
+    assert PLANNER_RULES["fix_outside_no_surface"][1] == "int"
+    assert PLANNER_RULES["expected_cost_budget"][1] == "int"
+
+
+# --- the no-fix-in-a-lane rule -------------------------------------------------------------------------
+def test_localize_is_legal_in_a_lane_at_the_papers_parameters():
+    m = lane_corridor()
+    assert auv_legal(state_at((0, 3), (0, 3)), m.mi, m.mf) == (1 << MOVE) | (1 << LOCALIZE)
+
+
+def test_rule_removes_localize_where_the_dead_reckoned_cell_is_no_surface():
+    m = lane_corridor(PLUS)
+    # judged by the dead-reckoned cell (what the vehicle knows), not by the true cell
+    assert auv_legal(state_at((0, 2), (0, 3)), m.mi, m.mf) == 1 << MOVE
+    assert auv_legal(state_at((0, 3), (0, 2)), m.mi, m.mf) == (1 << MOVE) | (1 << LOCALIZE)
+    assert auv_legal(state_at((0, 5), (0, 5)), m.mi, m.mf) == (1 << MOVE) | (1 << LOCALIZE)
+
+
+def test_rule_never_leaves_no_action():
+    # dead-reckoned at a goal inside a lane: move is unavailable and the rule forbids localize; localize stays
+    classes = np.zeros((1, 4), np.int8)
+    classes[0, 3] = NO_SURFACE
+    direction = np.full(classes.shape, RIGHT, np.int8)
+    direction[0, -1] = NO_DIRECTION
+    m = build_model(classes, direction, (0, 3), EXACT, PLUS)
+    assert auv_legal(state_at((0, 2), (0, 3)), m.mi, m.mf) == 1 << LOCALIZE
+
+
+def test_planner_with_the_rule_never_plans_a_fix_in_a_lane():
+    m = lane_corridor(replace(PLUS, simulations=200), model=ModelParams())
+    planner = OnlinePlanner(auv_problem(m), replace(PLUS, simulations=200))
+    roots = np.tile(state_at((0, 3), (0, 3)), (50, 1))
+    roots[:25, 1] = 2  # half the belief lags one cell behind, outside the lane
+    seed_numba(0)
+    for _ in range(20):
+        assert planner.decide(roots).action == MOVE
+
+
+# --- C(b, a) and the budget ----------------------------------------------------------------------------
+def test_expected_immediate_cost_is_the_failing_fraction():
+    m = lane_corridor()
+    roots = np.tile(state_at((0, 2), (0, 2)), (10, 1))
+    roots[:3, 1] = 3  # 3 of 10 particles in the lane: a fix there loses them
+    seed_numba(0)
+    assert expected_immediate_cost(auv_step, m.mi, m.mf, roots, LOCALIZE) == pytest.approx(0.3)
+    # exact motion, a wall one cell ahead of 4 of 10 particles: a move grounds exactly those
+    classes = np.zeros((1, 6), np.int8)
+    classes[0, 4] = LAND
+    direction = np.full(classes.shape, RIGHT, np.int8)
+    direction[0, 4:] = NO_DIRECTION
+    wall = build_model(classes, direction, (0, 5), EXACT, PAPER)
+    roots = np.tile(state_at((0, 1), (0, 1)), (10, 1))
+    roots[:4, 1] = 3
+    assert expected_immediate_cost(auv_step, wall.mi, wall.mf, roots, MOVE) == pytest.approx(0.4)
+    # the particles themselves are not touched
+    assert (roots[:4, 1] == 3).all() and (roots[4:, 1] == 1).all()
+
+
+def _decision(action, a_lo, a_hi, p_lo, qc, expected):
+    return Decision(action=action, a_lo=a_lo, a_hi=a_hi, p_lo=p_lo, lam=0.0, c_hat=0.1, nodes=1,
+                    root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=np.asarray(qc, float),
+                    expected_cost=expected)
+
+
+def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
+    problem = auv_problem(lane_corridor(PLUS))
+    planner = OnlinePlanner(problem, replace(PLUS, simulations=10))
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0], 0.03), 0.0)   # the vehicle paid 0
+    assert planner.c_hat == pytest.approx(0.10 - 0.03)
+    before = planner.c_hat
+    d = _decision(MOVE, LOCALIZE, MOVE, 0.25, [0.3, 0.02], 0.01)
+    planner.observe(d, 0.0)
+    assert planner.c_hat == pytest.approx((before - 0.75 * 0.01 - 0.25 * 0.02) / (1.0 * 0.75))
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0], 0.5), 0.0)
+    assert planner.c_hat == 0.0  # never below 0
+
+
+def test_paper_budget_ignores_the_expected_cost_and_does_not_compute_it():
+    m = lane_corridor(replace(PAPER, simulations=50), model=ModelParams())
+    planner = OnlinePlanner(auv_problem(m), replace(PAPER, simulations=50))
+    roots = np.tile(state_at((0, 2), (0, 2)), (20, 1))
+    seed_numba(1)
+    d = planner.decide(roots)
+    assert math.isnan(d.expected_cost)  # no extra draws from the random stream at the paper's parameters
+    d = _decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0], 0.03)
+    planner.observe(d, 0.0)
+    assert planner.c_hat == pytest.approx(0.10 / 0.9)
+
+
+def test_planner_computes_the_expected_cost_of_the_played_action():
+    params = replace(PLUS, simulations=100)
+    m = lane_corridor(params)
+    planner = OnlinePlanner(auv_problem(m), params)
+    roots = np.tile(state_at((0, 2), (0, 2)), (10, 1))
+    roots[:3, 1] = 3
+    seed_numba(2)
+    d = planner.decide(roots)
+    expected = 0.3 if d.action == LOCALIZE else 0.0
+    assert d.expected_cost == pytest.approx(expected)
+
+
+# --- whole runs ----------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def lanes_grid():
+    """The small ENV-TRAINING-like grid of tests/test_run.py: two obstacles, two lanes across the path."""
+    classes = np.zeros((16, 26), np.int8)
+    classes[0:9, 6:9] = LAND
+    classes[7:16, 16:19] = LAND
+    for cols in (slice(10, 14), slice(20, 24)):
+        band = classes[:, cols]
+        band[band == 0] = NO_SURFACE
+    grid = GridMap.synthetic(classes, name="mini-training")
+    path = astar_path(grid, (13, 1), (2, 25), clearance_m=1)
+    return classes, path, direction_field(classes, path)
+
+
+def test_paper_parameters_given_explicitly_run_exactly_as_before(lanes_grid):
+    classes, path, direction = lanes_grid
+    base = replace(PAPER, simulations=300, particles=300)
+    explicit = replace(base, fix_outside_no_surface=0, expected_cost_budget=0)
+    a = run_once(classes, path, direction, planner="cc-pomcp", params=base, seed=3)
+    b = run_once(classes, path, direction, planner="cc-pomcp", params=explicit, seed=3)
+    assert a.actions == b.actions and a.failed_fraction == b.failed_fraction and a.c_hat == b.c_hat
+
+
+def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lanes_grid):
+    classes, path, direction = lanes_grid
+    params = replace(PLUS, simulations=300, particles=300)
+    for seed in range(3):
+        rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=seed)
+        assert rec.failure_cause != "no-surface"
+        for t, action in enumerate(rec.actions):
+            if action == "localize":
+                assert classes[tuple(rec.dr_cells[t])] != NO_SURFACE
+        # gamma = 1 and deterministic play: the budget only ever goes down, by the belief's expected cost
+        for t in range(1, rec.steps):
+            if rec.p_lo[t - 1] in (0.0, 1.0):
+                assert rec.c_hat[t] <= rec.c_hat[t - 1] + 1e-12
