@@ -173,3 +173,13 @@ def test_an_interrupted_plan_leaves_no_half_written_file(tmp_path, monkeypatch):
     assert main(["plan", "stt", "-o", str(out), *SMALL, "--rerun", "none"]) == 130
     assert not (out / "report.json").exists()
     assert not [p for p in out.iterdir() if p.name.startswith(".") or p.suffix == ".part"]
+
+
+def test_a_named_configuration_plans_with_its_own_parameters(tmp_path):
+    out = tmp_path / "plus"
+    assert main(["plan", "stt", "-o", str(out), "--planner", "cc-pomcp+", "--rerun", "none", *SMALL]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["planner"]["name"] == "cc-pomcp+" and report["planner"]["base_planner"] == "cc-pomcp"
+    params = report["planner"]["params"]
+    assert params["depth"] == 16 and params["gamma"] == 1.0 and params["simulations"] == 300
+    assert report["risk"]["policy"] == "cc-pomcp+"

@@ -336,11 +336,12 @@ def test_a_variant_configuration_is_one_registry_entry(monkeypatch, tmp_path, ca
     assert len({x["seed"] for x in result.lines}) == 6  # the configuration's name is part of the seed
     line = next(x for x in result.lines if x["config"] == tight.name)
     command = replay_command(line, spec)
-    assert "--c-hat 0.02" in command
+    assert f"--planner {tight.name}" in command
     assert main(shlex.split(command)[1:] + ["--json"]) == 0
     assert json.loads(capsys.readouterr().out)["steps"] == line["steps"]
     line = next(x for x in result.lines if x["config"] == wide.name)
-    assert replay_command(line, spec, tmp_path / "v").startswith("python -c")
+    assert main(shlex.split(replay_command(line, spec))[1:] + ["--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cumulative_collision_pct"] == line["cumulative_collision_pct"]
     again = replay(tmp_path / "v", "tunnel", wide.name, line["run"])
     assert without_timing(record_summary(again, env="tunnel", config=wide.name, run=line["run"], wall_s=0)) == \
         without_timing(line)

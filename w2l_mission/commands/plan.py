@@ -9,17 +9,18 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import replace
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments
-from w2l_mission.params import PLANNERS
+from w2l_mission.sim.configs import CONFIGS
 
 
 def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("plan", help=help_text, description=help_text + ".")
     add_mission_argument(parser)
     add_output_arguments(parser, "the plan's files")
-    parser.add_argument("--planner", choices=PLANNERS, default="cc-pomcp", help="planner for the schedule (default cc-pomcp)")
+    parser.add_argument("--planner", choices=list(CONFIGS), default="cc-pomcp",
+                        help="planner or named configuration for the schedule (default cc-pomcp; cc-pomcp+ is the "
+                             "configuration of docs/THRESHOLD.md)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--runs", type=int, default=1000,
                         help="simulated executions for the Monte-Carlo risk estimate (default 1000)")
@@ -68,7 +69,7 @@ def run(args) -> int:
     from w2l_mission.plan.report import save_plan_png, write_report
     from w2l_mission.plan.route import mission_plan
     from w2l_mission.scenario import load_scenario, resolve_mission
-    from w2l_mission.sim.run import resolve_params
+    from w2l_mission.sim.configs import scenario_params
 
     began = time.perf_counter()
     if args.seed < 0:
@@ -82,14 +83,12 @@ def run(args) -> int:
                           "layers (use `w2l run` or `w2l study` for the synthetic grids)")
     for note in scenario.notes:
         print(f"note: {note}", file=sys.stderr)
-    params = resolve_params(args.planner, dict(scenario.planners).get(args.planner))
-    overrides = {k: getattr(args, k) for k in ("simulations", "particles") if getattr(args, k) is not None}
-    if overrides:
-        params = resolve_params(args.planner, replace(params, **overrides), source="command line")
+    config, params = scenario_params(scenario, args.planner, source="--planner", simulations=args.simulations,
+                                     particles=args.particles)
     progress = _Progress(enabled=not args.quiet and sys.stderr.isatty())
     try:
-        result = make_plan(scenario, planner=args.planner, seed=args.seed, runs=args.runs, params=params,
-                           keep_particles=args.rerun != "none", progress=progress)
+        result = make_plan(scenario, planner=config.planner, seed=args.seed, runs=args.runs, params=params,
+                           keep_particles=args.rerun != "none", progress=progress, label=config.name)
     finally:
         progress.close()
     plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk)
@@ -107,7 +106,7 @@ def run(args) -> int:
 
     risk = result.chosen.risk
     lo, hi = risk.p_fail_ci95
-    print(f"plan {scenario.name} with {args.planner} (seed {args.seed}): surfaces {len(result.schedule)} times "
+    print(f"plan {scenario.name} with {config.name} (seed {args.seed}): surfaces {len(result.schedule)} times "
           f"on a {scenario.path_length_m / 1000:.2f} km route ({len(plan.waypoints)} mission waypoints)")
     print(f"  predicted P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %, "
           f"{risk.runs} runs): " + ", ".join(f"{k} {v}" for k, v in risk.by_cause.items()))

@@ -14,14 +14,15 @@ from dataclasses import replace
 
 from w2l_mission.commands._options import add_mission_argument, whole_number
 from w2l_mission.errors import input_error
-from w2l_mission.params import ONLINE_PLANNERS, PLANNERS
+from w2l_mission.params import ONLINE_PLANNERS
+from w2l_mission.sim.configs import CONFIGS
 
 
 def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("run", help=help_text, description=help_text + ".")
     add_mission_argument(parser)
-    parser.add_argument("--planner", default="cc-pomcp", metavar="{" + ",".join(PLANNERS) + "}",
-                        help="high-level planner (default cc-pomcp)")
+    parser.add_argument("--planner", default="cc-pomcp", metavar="{" + ",".join(CONFIGS) + "}",
+                        help="high-level planner or named configuration, as in `w2l study` (default cc-pomcp)")
     parser.add_argument("--seed", default="0", help="random seed of the run (default 0): same seed, same run")
     parser.add_argument("--simulations", default=None, help="tree-search simulations per decision")
     parser.add_argument("--particles", default=None, help="belief particles (and root particles of the search)")
@@ -35,13 +36,12 @@ def register(subparsers, help_text: str) -> None:
 
 
 def overridden_params(scenario, args):
-    """The planner's parameters: the mission's, then the command-line overrides, checked."""
+    """The base planner and its parameters: the mission's, the configuration's, then the command-line
+    overrides, checked."""
+    from w2l_mission.sim.configs import scenario_params
     from w2l_mission.sim.run import resolve_params
 
-    if args.planner not in PLANNERS:
-        raise input_error("--planner", None, f"unknown planner {args.planner!r}; choose one of {', '.join(PLANNERS)}")
-    base = (scenario.planners or {}).get(args.planner)
-    params = resolve_params(args.planner, base, source="--planner")
+    config, params = scenario_params(scenario, args.planner)
     changes = {}
     for name, minimum in (("simulations", 1), ("particles", 1), ("depth", 1)):
         value = whole_number(getattr(args, name), "--" + name.replace("_", "-"), minimum)
@@ -55,11 +55,13 @@ def overridden_params(scenario, args):
         if math.isnan(c_hat) or c_hat < 0:
             raise input_error("--c-hat", None, f"must be >= 0 (a probability of failure), got {args.c_hat}")
         changes["c_hat"] = c_hat
-    return resolve_params(args.planner, replace(params, **changes), source="planner") if changes else params
+    if changes:
+        params = resolve_params(config.planner, replace(params, **changes), source="command line")
+    return config.planner, params
 
 
-def summary(record, params) -> list[str]:
-    lines = [f"{record.planner} on {record.scenario or 'mission'} (seed {record.seed}): {record.outcome}"
+def summary(record, params, label: str | None = None) -> list[str]:
+    lines = [f"{label or record.planner} on {record.scenario or 'mission'} (seed {record.seed}): {record.outcome}"
              + (f" ({record.failure_cause})" if record.failure_cause else "")
              + f" after {record.steps} steps, {record.localizations} localizations"]
     surfaced = record.localize_cells
@@ -86,17 +88,18 @@ def handle(args) -> int:
 
     seed = whole_number(args.seed, "--seed", 0)
     max_steps = whole_number(args.max_steps, "--max-steps", 1)
-    if args.planner not in PLANNERS:
-        raise input_error("--planner", None, f"unknown planner {args.planner!r}; choose one of {', '.join(PLANNERS)}")
+    from w2l_mission.sim.configs import get_config
+
+    get_config(args.planner, "--planner")  # an unknown name fails before the map is built
     scenario = load_scenario(resolve_mission(args.mission))
     for note in scenario.notes:
         print(f"note: {note}", file=sys.stderr)
-    params = overridden_params(scenario, args)
-    record = run_scenario(scenario, args.planner, seed=seed, params=params, max_steps=max_steps)
+    planner, params = overridden_params(scenario, args)
+    record = run_scenario(scenario, planner, seed=seed, params=params, max_steps=max_steps)
     if args.json:
         json.dump(record.to_json(), sys.stdout)
         sys.stdout.write("\n")
     else:
-        for line in summary(record, params):
+        for line in summary(record, params, args.planner):
             print(line)
     return 0

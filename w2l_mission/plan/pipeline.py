@@ -38,7 +38,9 @@ class PolicySummary:
 @dataclass
 class PlanResult:
     scenario: object
-    planner: str
+    planner: str                        # the base planner
+    label: str                          # what the user asked for: the planner or a named configuration
+    params: object                      # the PlannerParams the schedule was planned with
     seed: int
     runs: int
     record: RunRecord                   # the nominal run that produced the schedule
@@ -60,7 +62,7 @@ def _summary(scenario, policy: str, risk: RiskEstimate, schedule) -> PolicySumma
 
 
 def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int = 1000, params=None,
-              keep_particles: bool = True, progress=None) -> PlanResult:
+              keep_particles: bool = True, progress=None, label: str | None = None) -> PlanResult:
     """Plan the mission: the schedule from `planner` along the nominal outcome and its risk from `runs`
     simulated executions; the static policies and never surfacing evaluated alike for comparison.
 
@@ -83,7 +85,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     auv = build_model(scenario.grid.classes, scenario.direction, scenario.goal, scenario.model, params,
                       scenario.grid.cell_size)
     risk_seed = derived_seed(seed, RISK_STREAM)
-    policies = [(planner, schedule, 0), ("never surface", [], 0)]
+    policies = [(label or planner, schedule, 0), ("never surface", [], 0)]
     policies += [(name, None, k) for name, k in STATIC_PLANNERS.items()]
     summaries = []
     t0 = time.perf_counter()
@@ -97,7 +99,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     if progress:
         progress("Monte-Carlo risk", len(policies), len(policies))
     timings["risk_s"] = time.perf_counter() - t0
-    return PlanResult(scenario=scenario, planner=planner, seed=int(seed), runs=int(runs), record=record,
+    return PlanResult(scenario=scenario, planner=planner, label=label or planner, params=params, seed=int(seed), runs=int(runs), record=record,
                       schedule=schedule, chosen=summaries[0], baselines=summaries[1:], timings_s=timings)
 
 

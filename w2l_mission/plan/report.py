@@ -61,8 +61,8 @@ def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
                  "crs": grid.crs.to_string() if grid.crs is not None else None, "cells": grid.counts()},
         "path": {"cells": int(len(scenario.path)), "length_m": scenario.path_length_m,
                  "mission_waypoints": len(plan.waypoints)},
-        "planner": {"name": result.planner, "seed": result.seed,
-                    "params": asdict(_planner_params(result)),
+        "planner": {"name": result.label, "base_planner": result.planner, "seed": result.seed,
+                    "params": asdict(result.params),
                     "nominal_run": {"steps": record.steps, "outcome": record.outcome,
                                     "localizations": record.localizations,
                                     "cumulative_collision_pct": record.cumulative_collision_pct,
@@ -78,13 +78,6 @@ def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
         "files": files,
         "versions": _versions(),
     })
-
-
-def _planner_params(result: PlanResult):
-    from w2l_mission.sim.run import resolve_params
-
-    params = dict(getattr(result.scenario, "planners", {}) or {}).get(result.planner)
-    return resolve_params(result.planner, params)
 
 
 def _pct(p: float) -> str:
@@ -174,7 +167,7 @@ def save_plan_png(result: PlanResult, route: list[int], destination: Path, dpi: 
     risk = result.chosen.risk
     fig, ax = map_figure(grid)
     try:
-        title = (f"{scenario.name}: {result.planner} surfaces {len(result.schedule)} times, "
+        title = (f"{scenario.name}: {result.label} surfaces {len(result.schedule)} times, "
                  f"P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * risk.p_fail_ci95[0]:.1f}-"
                  f"{100 * risk.p_fail_ci95[1]:.1f} %)")
         draw_map(ax, grid, scenario.path, title=title)

@@ -19,10 +19,6 @@ from types import MappingProxyType
 from w2l_mission.errors import input_error
 from w2l_mission.params import PLANNERS, PlannerParams, paper_params
 
-# PlannerParams fields `w2l run` can set from its command line, and the option that sets each: a run of a
-# configuration whose overrides stay within these can be replayed with `w2l run`; others need the API.
-RUN_OPTIONS = {"simulations": "--simulations", "particles": "--particles", "depth": "--depth", "c_hat": "--c-hat"}
-
 _PARAM_FIELDS = tuple(f.name for f in fields(PlannerParams) if f.name != "name")
 
 
@@ -110,10 +106,13 @@ def get_config(name: str, source: str = "--planners") -> PlannerConfig:
                                         f"{', '.join(_REGISTRY)}") from None
 
 
-def replayable_with_run(config: PlannerConfig) -> bool:
-    """Whether `w2l run` can express this configuration's overrides with its options."""
-    return set(config.overrides) <= set(RUN_OPTIONS)
+def scenario_params(scenario, name: str, source: str = "--planner", **overrides) -> tuple[PlannerConfig, PlannerParams]:
+    """The configuration `name` and the parameters it runs with on `scenario`: the mission's for its base
+    planner, the configuration's overrides, then `overrides` (None values ignored). What `w2l run`,
+    `w2l plan` and `w2l study` all use, so that a study run replays with `w2l run --planner NAME`."""
+    config = get_config(name, source)
+    mission_params = dict(getattr(scenario, "planners", None) or {})
+    return config, config.params(mission_params.get(config.planner), **overrides)
 
 
-__all__ = ["PlannerConfig", "CONFIGS", "PAPER_CONFIGS", "RUN_OPTIONS", "register_config", "get_config",
-           "replayable_with_run"]
+__all__ = ["PlannerConfig", "CONFIGS", "PAPER_CONFIGS", "register_config", "get_config", "scenario_params"]

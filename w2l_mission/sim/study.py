@@ -36,7 +36,7 @@ from w2l_mission.errors import W2LError, input_error
 from w2l_mission.outputs import prepare_output_dir, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
-from w2l_mission.sim.configs import PAPER_CONFIGS, RUN_OPTIONS, PlannerConfig, get_config, replayable_with_run
+from w2l_mission.sim.configs import PAPER_CONFIGS, PlannerConfig, get_config, scenario_params
 
 DEFAULT_ENVS = ("training", "training-nolanes", "tunnel", "stt")
 DEFAULT_CONFIGS = PAPER_CONFIGS
@@ -141,14 +141,9 @@ class Task:
 def study_params(spec: StudySpec, scenarios: dict) -> dict[tuple[str, str], PlannerParams]:
     """The parameters of every (env, config): the mission's for the base planner, the configuration's
     overrides, then the study's (checked, so a bad value stops the study before any run)."""
-    out = {}
-    for env in spec.envs:
-        mission_params = dict(getattr(scenarios[env], "planners", None) or {})
-        for name in spec.configs:
-            config = get_config(name)
-            out[(env, name)] = config.params(mission_params.get(config.planner), simulations=spec.simulations,
-                                             particles=spec.particles)
-    return out
+    return {(env, name): scenario_params(scenarios[env], name, simulations=spec.simulations,
+                                         particles=spec.particles)[1]
+            for env in spec.envs for name in spec.configs}
 
 
 def make_tasks(spec: StudySpec, params: dict[tuple[str, str], PlannerParams]) -> list[Task]:
@@ -560,15 +555,9 @@ def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, d
 
 def replay_command(line: dict, spec: StudySpec, outdir: str | Path | None = None) -> str:
     """A shell command that replays the run of a results line on its own, giving the same record."""
-    config = get_config(line["config"])
-    if not replayable_with_run(config):
-        where = str(outdir) if outdir is not None else "STUDY_DIR"
-        return (f"python -c \"from w2l_mission.sim.study import replay; "
-                f"print(replay('{where}', '{line['env']}', '{line['config']}', {line['run']}).outcome)\"")
-    options = {**{k: v for k, v in config.overrides.items()},
-               **{k: v for k, v in (("simulations", spec.simulations), ("particles", spec.particles)) if v is not None}}
-    extra = "".join(f" {RUN_OPTIONS[k]} {v!r}" for k, v in options.items())
-    return f"w2l run {line['env']} --planner {line['planner']} --seed {line['seed']}{extra}"
+    extra = "".join(f" --{k} {v}" for k, v in (("simulations", spec.simulations), ("particles", spec.particles))
+                    if v is not None)
+    return f"w2l run {line['env']} --planner {line['config']} --seed {line['seed']}{extra}"
 
 
 def replay(outdir: str | Path, env: str, config: str, run: int, keep_particles: bool = False):
