@@ -140,3 +140,11 @@ def test_broken_toml_and_missing_file(tmp_path):
         load_mission(bad)
     with pytest.raises(W2LError, match="mission file not found"):
         load_mission(tmp_path / "nope.toml")
+
+
+def test_planner_switches_take_toml_booleans():
+    data = real(planner={"cc-pomcp": {"expected_cost_budget": True, "fix_outside_no_surface": False}})
+    params = mission_from_dict(data, folder=Path("/tmp")).planners["cc-pomcp"]
+    assert params.expected_cost_budget == 1 and params.fix_outside_no_surface == 0
+    fails(real(planner={"expected_cost_budget": 2}), "planner.expected_cost_budget", "true or false", "got 2")
+    fails(real(planner={"fix_outside_no_surface": "yes"}), "planner.fix_outside_no_surface", "got 'yes'")

@@ -230,8 +230,8 @@ PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
     "nu": ("(root tolerance)", "float", {"minimum": 0}),
     "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
     "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
-    "fix_outside_no_surface": ("(0 = paper, 1 = no planned fix in a no-surface zone)", "int", {"minimum": 0}),
-    "expected_cost_budget": ("(0 = paper, 1 = charge c_hat with the expected cost)", "int", {"minimum": 0}),
+    "fix_outside_no_surface": ("(false = paper, true = no planned fix in a no-surface zone)", "switch", {}),
+    "expected_cost_budget": ("(false = paper, true = charge c_hat with the expected cost)", "switch", {}),
 }
 
 
@@ -246,6 +246,12 @@ def _apply(check: _Checker, base, table: Mapping[str, Any], rules: dict, where: 
         field = f"{where}.{key}"
         if kind == "int":
             changes[key] = check.integer(value, field, **bounds)
+        elif kind == "switch":
+            # true/false in TOML, 0/1 also taken (the parameters store 0/1 for the compiled code)
+            if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
+                changes[key] = int(value)
+            else:
+                raise check.error(field, f"must be true or false (or 1 / 0) {unit}, got {value!r}")
         else:
             changes[key] = check.number(value, field, unit, **bounds)
     return replace(base, **changes)
