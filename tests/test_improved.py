@@ -69,10 +69,15 @@ def test_switches_accept_0_1_and_bools(value):
 
 
 def test_mission_file_rules_cover_the_new_fields():
-    from w2l_mission.config import PLANNER_RULES
+    from pathlib import Path
 
-    assert PLANNER_RULES["fix_outside_no_surface"][1] == "int"
-    assert PLANNER_RULES["expected_cost_budget"][1] == "int"
+    from w2l_mission.config import mission_from_dict
+
+    for spelling in (1, True):
+        data = {"name": "t", "cell_size_m": 50.0, "map": {"ascii": "envs/training.txt"},
+                "planner": {"fix_outside_no_surface": spelling, "expected_cost_budget": spelling}}
+        params = mission_from_dict(data, folder=Path(__file__).resolve().parent.parent / "missions").planners["cc-pomcp"]
+        assert (params.fix_outside_no_surface, params.expected_cost_budget) == (1, 1)
 
 
 # --- the no-fix-in-a-lane rule -------------------------------------------------------------------------
