@@ -90,6 +90,7 @@ def test_report_risk_figures_are_consistent(planned):
     policies = [c["policy"] for c in report["comparison"]]
     assert policies == ["never surface", "m1", "m2", "m3"]
     assert report["planner"]["seed"] == 3 and report["versions"]["numba"]
+    assert report["budget"]["within"] == (risk["p_fail"] <= report["budget"]["c_hat"])
     md = (planned / "report.md").read_text()
     assert f"Surfaces {len(report['schedule']['surface_points'])} times" in md
 

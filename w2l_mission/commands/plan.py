@@ -66,7 +66,7 @@ def run(args) -> int:
     from w2l_mission.export import write_all
     from w2l_mission.outputs import prepare_output_dir
     from w2l_mission.plan.pipeline import make_plan, median_decision_ms
-    from w2l_mission.plan.report import save_plan_png, write_report
+    from w2l_mission.plan.report import save_plan_png, within_budget, write_report
     from w2l_mission.plan.route import mission_plan
     from w2l_mission.scenario import load_scenario, resolve_mission
     from w2l_mission.sim.configs import scenario_params
@@ -110,6 +110,8 @@ def run(args) -> int:
           f"on a {scenario.path_length_m / 1000:.2f} km route ({len(plan.waypoints)} mission waypoints)")
     print(f"  predicted P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %, "
           f"{risk.runs} runs): " + ", ".join(f"{k} {v}" for k, v in risk.by_cause.items()))
+    if within_budget(result) is False:
+        print(f"  warning: above the planner's failure budget of {100 * params.c_hat:g} % (see report.md)")
     for other in result.baselines:
         print(f"  vs {other.policy:<14} P(failure) {100 * other.risk.p_fail:5.1f} %, "
               f"{other.risk.surfacings_mean:5.1f} surfacings")

@@ -70,6 +70,7 @@ def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
                                     "seed": record.seed}},
         "schedule": {"path_indices": result.schedule, "surface_points": surface_points},
         "risk": result.chosen.to_json(),
+        "budget": {"c_hat": result.params.c_hat, "within": within_budget(result)},
         "comparison": [b.to_json() for b in result.baselines],
         "vehicle": asdict(scenario.vehicle),
         "model": asdict(scenario.model),
@@ -78,6 +79,13 @@ def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
         "files": files,
         "versions": _versions(),
     })
+
+
+def within_budget(result: PlanResult) -> bool | None:
+    """Whether the schedule's estimated failure probability is at or under the planner's budget c_hat
+    (None for planners without one)."""
+    c_hat = float(result.params.c_hat)
+    return result.chosen.risk.p_fail <= c_hat if math.isfinite(c_hat) else None
 
 
 def _pct(p: float) -> str:
@@ -110,6 +118,7 @@ def report_markdown(report: dict) -> str:
         f"{risk['surfacings_mean']:.2f} (the schedule's, plus a fix where the vehicle believes it has arrived but "
         "has not).",
         "",
+        *_budget_lines(report),
         "| # | waypoint | lat | lon | ETA | risk so far |",
         "|---|---|---|---|---|---|",
     ]
@@ -146,6 +155,16 @@ def report_markdown(report: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _budget_lines(report: dict) -> list[str]:
+    within, c_hat = report["budget"]["within"], report["budget"]["c_hat"]
+    if within is None:
+        return []
+    if within:
+        return [f"Within the planner's failure budget of {_pct(c_hat)}.", ""]
+    return [f"**Warning: above the planner's failure budget of {_pct(c_hat)}.** Consider more simulations, "
+            "a smaller `c_hat`, the `cc-pomcp+` configuration, or a route with more room from land.", ""]
 
 
 def write_report(result: PlanResult, plan, outdir: Path, files: dict[str, str]) -> dict:
