@@ -148,3 +148,14 @@ def test_planner_switches_take_toml_booleans():
     assert params.expected_cost_budget == 1 and params.fix_outside_no_surface == 0
     fails(real(planner={"expected_cost_budget": 2}), "planner.expected_cost_budget", "true or false", "got 2")
     fails(real(planner={"fix_outside_no_surface": "yes"}), "planner.fix_outside_no_surface", "got 'yes'")
+
+
+def test_a_zero_gps_hold_is_refused():
+    # ArduSub's NAV_DELAY would read 0 s as "wait until a time of day".
+    fails(real(vehicle={"gps_fix_hold_s": 0}), "vehicle.gps_fix_hold_s", "got 0")
+
+
+def test_a_crs_meant_for_another_part_of_the_world_is_refused():
+    message = fails(real(crs="EPSG:32601"), "crs", "EPSG:32601", "EPSG:32620")
+    assert "not this mission's area" in message
+    assert mission_from_dict(real(crs="EPSG:32620"), folder=Path("/tmp")).crs == "EPSG:32620"

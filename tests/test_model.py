@@ -229,3 +229,31 @@ def test_direction_constants_match_steps():
     # the model indexes STEPS by the direction constants: guard the convention it relies on
     from w2l_mission.geo.grid import STEPS
     assert STEPS[UP].tolist() == [-1, 0] and STEPS[DOWN].tolist() == [1, 0] and STEPS[RIGHT].tolist() == [0, 1]
+
+
+def test_particles_reaching_the_goal_are_not_counted_as_all_failed():
+    # Half the particles one cell short of a land cell, half one cell short of the goal, all heading right
+    # without noise: nothing survives, but only half failed, so this is no deprivation of the belief.
+    classes = np.zeros((2, 4), np.int8)
+    classes[0, 3] = LAND
+    direction = np.full(classes.shape, RIGHT, np.int8)
+    direction[1, 3] = NO_DIRECTION
+    sure = build_model(classes, direction, (1, 3), ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0), P)
+    cells = np.array([[0, 2]] * 50 + [[1, 2]] * 50, np.int64)
+    failed, reached, deprived = bel.belief_move(cells, 1, 1, sure.mi, sure.mf, 0.0)
+    assert (failed, reached, deprived) == (50, 50, False)
+    assert np.all(cells == [1, 2])  # reset to the new dead-reckoned cell all the same
+
+
+def test_a_noisy_fix_never_puts_the_dead_reckoned_cell_on_land():
+    # A 1-row corridor of water between land rows: a GPS error of many cells would usually land on land.
+    classes = np.full((9, 9), LAND, np.int8)
+    classes[4, :] = 0
+    direction = np.full(classes.shape, NO_DIRECTION, np.int8)
+    direction[4, :-1] = RIGHT
+    noisy = build_model(classes, direction, (4, 8), ModelParams(gps_noise_m=3.0), P)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        s = state_at((4, 3))
+        true_step(s, LOCALIZE, 0.5, rng.standard_normal(), rng.standard_normal(), noisy.mi, noisy.mf)
+        assert classes[s[2], s[3]] != LAND

@@ -8,6 +8,7 @@ import shapely
 from pyogrio.raw import read as ogr_read
 
 from w2l_mission.cli import main
+from w2l_mission.errors import W2LError
 from w2l_mission.plan.pipeline import make_plan
 from w2l_mission.plan.route import route_indices
 from w2l_mission.params import paper_params
@@ -184,3 +185,32 @@ def test_a_named_configuration_plans_with_its_own_parameters(tmp_path):
     params = report["planner"]["params"]
     assert params["depth"] == 16 and params["gamma"] == 1.0 and params["simulations"] == 300
     assert report["risk"]["policy"] == "cc-pomcp+"
+
+
+def test_surfacing_points_are_at_depth_zero_and_transit_points_at_transit_depth(planned):
+    meta, _fids, geometry, fields = ogr_read(planned / "plan.geojson")
+    names = list(meta["fields"])
+    action, depth = fields[names.index("action")], fields[names.index("depth_m")]
+    report = json.loads((planned / "report.json").read_text())
+    points = [(a, d) for a, d in zip(action, depth) if a]
+    assert {d for a, d in points if a == "surface"} == {0.0}
+    assert {d for a, d in points if a == "transit"} == {report["vehicle"]["transit_depth_m"]}
+
+
+def test_a_nominal_run_that_never_arrives_is_not_exported(stt):
+    limited = replace(stt, model=replace(stt.model, max_steps=5))
+    params = replace(paper_params("cc-pomcp"), simulations=50, particles=50)
+    with pytest.raises(W2LError, match="did not bring the vehicle to the goal.*timeout after 5 steps"):
+        make_plan(limited, seed=1, runs=10, params=params, keep_particles=False)
+
+
+def test_spawn_without_a_display_still_writes_the_report(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_SOCKET", raising=False)
+    out = tmp_path / "spawn"
+    assert main(["plan", "stt", "-o", str(out), "--rerun", "spawn", *SMALL]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Rerun viewer" in err[0]
+    for name in FILES:
+        assert (out / name).is_file(), name

@@ -270,7 +270,11 @@ def test_file_is_complete_and_own_recording(tmp_path, synthetic_run):
     reader_a, reader_b = RrdReader(a), RrdReader(b)
     assert len(reader_a.recordings()) == 1
     assert reader_a.recordings()[0].application_id == "w2l-mission"
-    assert reader_a.recordings()[0].recording_id != reader_b.recordings()[0].recording_id
+    # The id is derived from the run, not drawn at random: the same review gets the same id, another name another.
+    assert reader_a.recordings()[0].recording_id == reader_b.recordings()[0].recording_id
+    c = rv.write_review(tmp_path / "c.rrd", *synthetic_run, recording_id="another plan")
+    assert RrdReader(c).recordings()[0].recording_id != reader_a.recordings()[0].recording_id
+    c.unlink()
     reader_a.store()  # needs the footer/manifest: the sink was closed before the rename
     assert rr.get_global_data_recording() is None  # nothing leaked into the process-global recording
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.rrd", "b.rrd"]  # no temporary files left

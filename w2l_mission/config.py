@@ -203,7 +203,8 @@ def _show(value: Any) -> str:
 VEHICLE_RULES: dict[str, tuple[str, str, dict]] = {
     "speed_m_s": ("m/s", "float", {"minimum": 0, "min_open": True}),
     "transit_depth_m": ("m", "float", {"minimum": 0}),
-    "gps_fix_hold_s": ("s", "float", {"minimum": 0}),
+    # > 0: ArduSub's NAV_DELAY reads a hold of 0 as "wait until a time of day"
+    "gps_fix_hold_s": ("s", "float", {"minimum": 0, "min_open": True}),
     "surface_time_s": ("s", "float", {"minimum": 0}),
 }
 MODEL_RULES: dict[str, tuple[str, str, dict]] = {
@@ -441,6 +442,13 @@ def _real_mission(check, data, map_table, folder, common) -> Mission:
 
     if "crs" in data:
         crs = _crs(check, data["crs"], "crs", projected=True)
+        area = CRS.from_user_input(crs).area_of_use
+        points = [start, goal] if bounds is None else [(bounds[0], bounds[1]), (bounds[2], bounds[3])]
+        if area is not None and not all(area.west - 1 <= lon <= area.east + 1 and area.south - 1 <= lat <= area.north + 1
+                                        for lon, lat in points):
+            raise check.error("crs", f"{crs} is meant for lon {area.west:g}..{area.east:g}, lat {area.south:g}.."
+                                     f"{area.north:g}, not this mission's area; leave crs out to use "
+                                     f"the mission's UTM zone ({utm_crs(*points[0])})")
     else:
         if bounds is not None:
             centre = ((bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import time
 
-from w2l_mission.commands._options import add_mission_argument, add_output_arguments
+from w2l_mission.commands._options import add_mission_argument, add_output_arguments, whole_number
 from w2l_mission.sim.configs import CONFIGS
 
 
@@ -21,13 +21,13 @@ def register(subparsers, help_text: str) -> None:
     parser.add_argument("--planner", choices=list(CONFIGS), default="cc-pomcp",
                         help="planner or named configuration for the schedule (default cc-pomcp; cc-pomcp+ is the "
                              "configuration of docs/THRESHOLD.md)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
-    parser.add_argument("--runs", type=int, default=1000,
+    parser.add_argument("--seed", default="0", help="seed of every random draw (default 0)")
+    parser.add_argument("--runs", default="1000",
                         help="simulated executions for the Monte-Carlo risk estimate (default 1000)")
     parser.add_argument("--rerun", choices=("save", "spawn", "none"), default="save",
                         help="save review.rrd (default), also open it in the Rerun viewer, or skip it")
-    parser.add_argument("--simulations", type=int, help="override the planner's simulations per decision")
-    parser.add_argument("--particles", type=int, help="override the planner's belief particles")
+    parser.add_argument("--simulations", help="override the planner's simulations per decision")
+    parser.add_argument("--particles", help="override the planner's belief particles")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
 
@@ -72,8 +72,10 @@ def run(args) -> int:
     from w2l_mission.sim.configs import scenario_params
 
     began = time.perf_counter()
-    if args.seed < 0:
-        raise input_error("--seed", None, f"must be >= 0, got {args.seed}")
+    seed = whole_number(args.seed, "--seed", 0)
+    runs = whole_number(args.runs, "--runs", 1)
+    simulations = whole_number(args.simulations, "--simulations", 1)
+    particles = whole_number(args.particles, "--particles", 1)
     mission_path = resolve_mission(args.mission)
     outdir = prepare_output_dir(args.output, force=args.force)
     scenario = load_scenario(mission_path)
@@ -83,12 +85,12 @@ def run(args) -> int:
                           "layers (use `w2l run` or `w2l study` for the synthetic grids)")
     for note in scenario.notes:
         print(f"note: {note}", file=sys.stderr)
-    config, params = scenario_params(scenario, args.planner, source="--planner", simulations=args.simulations,
-                                     particles=args.particles)
+    config, params = scenario_params(scenario, args.planner, source="--planner", simulations=simulations,
+                                     particles=particles)
     progress = _Progress(enabled=not args.quiet and sys.stderr.isatty())
     try:
-        result = make_plan(scenario, planner=config.planner, seed=args.seed, runs=args.runs, params=params,
-                           keep_particles=args.rerun != "none", progress=progress, label=config.name)
+        result = make_plan(scenario, planner=config.name, seed=seed, runs=runs, params=params,
+                           keep_particles=args.rerun != "none", progress=progress)
     finally:
         progress.close()
     plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk)
@@ -96,17 +98,18 @@ def run(args) -> int:
     save_plan_png(result, route, outdir / "plan.png")
     written["png"] = "plan.png"
     if args.rerun != "none":
-        from w2l_mission.review import publish_review
+        from w2l_mission.review import write_review
 
         written["review"] = "review.rrd"
-        publish_review(args.rerun, outdir / "review.rrd", scenario, result.record, schedule=result.schedule)
+        write_review(outdir / "review.rrd", scenario, result.record, schedule=result.schedule,
+                     recording_id=f"{scenario.name}/{config.name}/seed-{seed}")
     written["report_json"], written["report_md"] = "report.json", "report.md"
     result.timings_s["total_s"] = time.perf_counter() - began
     write_report(result, plan, outdir, written)
 
     risk = result.chosen.risk
     lo, hi = risk.p_fail_ci95
-    print(f"plan {scenario.name} with {config.name} (seed {args.seed}): surfaces {len(result.schedule)} times "
+    print(f"plan {scenario.name} with {config.name} (seed {seed}): surfaces {len(result.schedule)} times "
           f"on a {scenario.path_length_m / 1000:.2f} km route ({len(plan.waypoints)} mission waypoints)")
     print(f"  predicted P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * lo:.1f}-{100 * hi:.1f} %, "
           f"{risk.runs} runs): " + ", ".join(f"{k} {v}" for k, v in risk.by_cause.items()))
@@ -117,4 +120,9 @@ def run(args) -> int:
               f"{other.risk.surfacings_mean:5.1f} surfacings")
     print(f"  median decision {median_decision_ms(result.record):.2f} ms; wrote {display_path(outdir)}/: "
           + ", ".join(written.values()) + f" in {result.timings_s['total_s']:.1f} s")
+    if args.rerun == "spawn":
+        # Last, so that a machine without a display still gets every file and the summary first.
+        from w2l_mission.review import open_in_viewer
+
+        open_in_viewer(outdir / "review.rrd")
     return 0

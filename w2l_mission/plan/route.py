@@ -77,8 +77,11 @@ def mission_plan(scenario, schedule: list[int], cumulative_risk: np.ndarray,
     for order, index in enumerate(indices):
         eta = distance[order] / vehicle.speed_m_s + surfaced * per_surfacing
         action = "surface" if index in surfacing else "transit"
+        # A surfacing point is where the vehicle is at the surface: depth 0 in every format (.plan's NAV_LAND
+        # has z = 0 there too); the legs between keep the transit depth.
+        depth = 0.0 if action == "surface" else float(vehicle.transit_depth_m)
         waypoints.append(PlanWaypoint(index=order, lon=float(lon[order]), lat=float(lat[order]), action=action,
-                                      depth_m=float(vehicle.transit_depth_m), eta_s=float(eta),
+                                      depth_m=depth, eta_s=float(eta),
                                       cumulative_risk=float(min(1.0, max(0.0, cumulative_risk[index])))))
         surfaced += action == "surface"
     plan = MissionPlan(name=name or scenario.name, waypoints=tuple(waypoints),

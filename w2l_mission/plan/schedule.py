@@ -22,6 +22,8 @@ import numpy as np
 from numba import njit
 from scipy.stats import beta
 
+from w2l_mission.params import ModelParams
+from w2l_mission.sim.run import default_max_steps
 from w2l_mission.pomdp.model import (
     ACTIVE, CAUSE_NAMES, DC, DR, FAILED, GOAL, LOCALIZE, MOVE, STATUS, TC, TR, move_available, transition,
 )
@@ -134,7 +136,7 @@ def estimate_risk(auv, path: np.ndarray, *, policy: str, schedule=None, every_k:
     path = np.asarray(path, np.int64)
     kind = EVERY_K_MOVES if every_k > 0 else BY_WAYPOINT
     schedule_arr = np.array(sorted(schedule or []), np.int64)
-    max_steps = max_steps or 4 * len(path) + 50
+    max_steps = max_steps or default_max_steps(len(path), ModelParams())
     outcome, cause, surfacings, progress = _simulate_fixed_policy(
         auv.mi, auv.mf, path_index_map(auv.shape, path), schedule_arr, kind, int(every_k),
         int(path[0, 0]), int(path[0, 1]), int(runs), int(max_steps), int(seed))

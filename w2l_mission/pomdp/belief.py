@@ -50,7 +50,8 @@ def belief_move(cells, dr_row, dr_col, mi, mf, reinvigoration):
     """Propagate the belief through one move from dead-reckoned cell (dr_row, dr_col), in place.
 
     Returns (failed, reached_goal, deprived): the number of particles that failed and that reached the
-    goal, and whether none survived (the belief is then reset to the new dead-reckoned cell).
+    goal, and whether every particle failed. When none survives (all failed, or some failed and the rest
+    reached the goal the vehicle has not reached) the belief is reset to the new dead-reckoned cell.
     """
     n = cells.shape[0]
     state = np.empty(STATE_DIM, np.int64)
@@ -74,7 +75,7 @@ def belief_move(cells, dr_row, dr_col, mi, mf, reinvigoration):
     if n_survivors == 0:
         for i in range(n):
             cells[i, 0], cells[i, 1] = new_dr_row, new_dr_col
-        return failed, reached, True
+        return failed, reached, failed == n
     for i in range(n_survivors):
         cells[i, 0], cells[i, 1] = survivors[i, 0], survivors[i, 1]
     for i in range(n_survivors, n):

@@ -213,8 +213,12 @@ def transition(state, action, u, z_row, z_col, mi, mf):
     fr, fc = state[TR], state[TC]
     sigma = mf[MF_GPS_SIGMA]
     if sigma > 0.0:
-        fr = min(max(fr + np.int64(np.round(z_row * sigma)), 0), mi[MI_H] - 1)
-        fc = min(max(fc + np.int64(np.round(z_col * sigma)), 0), w - 1)
+        nr = min(max(fr + np.int64(np.round(z_row * sigma)), 0), mi[MI_H] - 1)
+        nc = min(max(fc + np.int64(np.round(z_col * sigma)), 0), w - 1)
+        # A vehicle on the surface knows it is afloat: a fix on land is an outlier its navigator rejects,
+        # keeping the fix cell of the true position (the error it would otherwise introduce is below a cell).
+        if cell_class(mi, nr, nc) != LAND:
+            fr, fc = nr, nc
     state[DR], state[DC] = fr, fc
     state[FIXED] = 1
     return reward, 0.0, np.int64(fr * w + fc), False, CAUSE_NONE

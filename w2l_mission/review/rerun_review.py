@@ -159,6 +159,7 @@ def write_review(
     schedule: Sequence[int] | None = None,
     application_id: str = "w2l-mission",
     threshold_pct: float | None = None,
+    recording_id: str | None = None,
 ) -> Path:
     """Write a Rerun recording of a run to `path` (.rrd) and return `path`.
 
@@ -180,7 +181,10 @@ def write_review(
 
     # A recording of our own, not the process-global one: the library must not log into a user's
     # recording, and tests writing several files must not see each other's data.
-    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid4())
+    # The recording's id is a name, not a random draw: the same plan gives the same id (uuid5 of the name).
+    if recording_id is None:
+        recording_id = f"{name or 'review'}/seed-{getattr(record, 'seed', None)}"
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid5(uuid.NAMESPACE_URL, f"w2l:{recording_id}"))
     # No wall-clock `log_time`/`log_tick` timelines: the only time axis is the run's step.
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
