@@ -24,3 +24,15 @@ def input_error(source: str | Path | None, field: str | None, message: str) -> W
     parts = [str(p) for p in (source, field) if p not in (None, "")]
     parts.append(message)
     return W2LError(": ".join(parts))
+
+
+def check_whole(value, source: str, minimum: int, field: str | None = None) -> int:
+    """`value` as an int >= `minimum`, or a `W2LError` naming `source` (and `field`). bool is refused:
+    True as a count of runs is a bug upstream, not a number."""
+    import numpy as np
+
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise input_error(source, field, f"expected a whole number, got {value!r}")
+    if value < minimum:
+        raise input_error(source, field, f"must be >= {minimum}, got {value}")
+    return int(value)

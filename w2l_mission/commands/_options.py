@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from w2l_mission.errors import input_error
+from w2l_mission.errors import check_whole, input_error
 
 
 def add_mission_argument(parser) -> None:
@@ -26,6 +26,4 @@ def whole_number(text, option: str, minimum: int):
         value = int(text)
     except ValueError:
         raise input_error(option, None, f"expected a whole number, got {text!r}") from None
-    if value < minimum:
-        raise input_error(option, None, f"must be >= {minimum}, got {value}")
-    return value
+    return check_whole(value, option, minimum)

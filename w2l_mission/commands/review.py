@@ -10,7 +10,7 @@ def register(subparsers, help_text: str) -> None:
         "review", help=help_text, description=help_text,
         epilog="The viewer needs a display; on a headless machine copy the file and run `rerun FILE.rrd`.",
     )
-    parser.add_argument("file", metavar="FILE.rrd", help="a review written by `w2l plan` or `w2l run`")
+    parser.add_argument("file", metavar="FILE.rrd", help="a review written by `w2l plan`")
     parser.add_argument("--summary", action="store_true",
                         help="do not start the viewer; print the file's entities and their row counts")
     parser.set_defaults(handler=run)

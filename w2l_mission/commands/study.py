@@ -99,5 +99,5 @@ def handle(args) -> int:
         print(f"  {m.env:17s} {m.config:10s} success {100 * m.success_rate:5.1f} %  failure {100 * m.failure_rate:5.1f} %"
               f"  localizations {m.localizations_mean:5.1f}  collision {m.collision_pct_mean:6.1f} %")
     if result.lines:
-        print(f"replay a run, e.g.: {replay_command(result.lines[0], spec, result.outdir)}")
+        print(f"replay a run, e.g.: {replay_command(result.lines[0], spec)}")
     return 0

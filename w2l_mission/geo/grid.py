@@ -21,7 +21,6 @@ CLASS_NAMES = {WATER: "water", LAND: "land", NO_SURFACE: "no-surface"}
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 NO_DIRECTION = -1
 STEPS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]], dtype=np.int64)
-DIRECTION_NAMES = {UP: "up", DOWN: "down", LEFT: "left", RIGHT: "right"}
 
 
 @dataclass(frozen=True)

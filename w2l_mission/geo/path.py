@@ -139,6 +139,14 @@ def path_length_m(path: np.ndarray, cell_size: float) -> float:
     return float(len(path) - 1) * cell_size
 
 
+def segment_samples(grid: GridMap, a, b) -> np.ndarray:
+    """Points along the segment from `a` to `b` (projected x, y), both ends included, at most a quarter cell
+    apart: dense enough that no cell the segment crosses is missed."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    count = max(1, int(np.ceil(np.hypot(*(b - a)) / (grid.cell_size / 4))))
+    return a + (b - a) * np.linspace(0.0, 1.0, count + 1)[:, None]
+
+
 def rasterize_path_line(grid: GridMap, line, source: str = "path") -> np.ndarray:
     """Cells of a user-given LineString (in the grid's CRS) as a checked 4-connected path.
 
@@ -148,12 +156,7 @@ def rasterize_path_line(grid: GridMap, line, source: str = "path") -> np.ndarray
     coords = np.asarray(line.coords, dtype=float)[:, :2]
     if len(coords) < 2:
         raise W2LError(f"{source}: the path line needs at least two vertices")
-    samples = [coords[0]]
-    for a, b in zip(coords[:-1], coords[1:]):
-        count = max(1, int(np.ceil(np.hypot(*(b - a)) / (grid.cell_size / 4))))
-        t = np.linspace(0.0, 1.0, count + 1)[1:]
-        samples.extend(a + (b - a) * t[:, None])
-    samples = np.array(samples)
+    samples = np.concatenate([coords[:1]] + [segment_samples(grid, a, b)[1:] for a, b in zip(coords[:-1], coords[1:])])
     rows, cols = grid.xy_to_cell(samples[:, 0], samples[:, 1])
     cells: list[tuple[int, int]] = []
     for row, col in zip(rows.tolist(), cols.tolist()):

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from w2l_mission.errors import W2LError, input_error
+from w2l_mission.errors import W2LError, check_whole
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import STATIC_PLANNERS
 from w2l_mission.plan.schedule import RiskEstimate, estimate_risk, schedule_from_record
@@ -73,8 +73,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
 
     `progress(stage, done, total)` is called as the work advances (for a progress bar).
     """
-    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise input_error("--runs", None, f"must be a whole number >= 1, got {runs!r}")
+    check_whole(runs, "--runs", 1)
     label = planner
     config, default_params = scenario_params(scenario, label)
     planner = config.planner

@@ -14,14 +14,13 @@ from shapely.geometry import LineString
 
 from w2l_mission.export.plan_model import MissionPlan, PlanWaypoint
 from w2l_mission.geo.grid import LAND, GridMap
+from w2l_mission.geo.path import segment_samples
 
 
 def _leg_touches_land(grid: GridMap, a, b) -> bool:
     """Whether the straight leg between the centres of cells `a` and `b` passes over a land cell."""
-    (ax, ay), (bx, by) = grid.cell_to_xy(*a), grid.cell_to_xy(*b)
-    count = max(2, int(np.ceil(np.hypot(bx - ax, by - ay) / (grid.cell_size / 4))) + 1)
-    t = np.linspace(0.0, 1.0, count)
-    rows, cols = grid.xy_to_cell(ax + (bx - ax) * t, ay + (by - ay) * t)
+    points = segment_samples(grid, grid.cell_to_xy(*a), grid.cell_to_xy(*b))
+    rows, cols = grid.xy_to_cell(points[:, 0], points[:, 1])
     return bool(np.any(grid.classes[rows, cols] == LAND))
 
 

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from w2l_mission.errors import input_error
+from w2l_mission.errors import check_whole, input_error
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, STATIC_PLANNERS, ModelParams, PlannerParams, paper_params
 from w2l_mission.pomdp import belief as bel
@@ -114,8 +114,7 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
     after every step."""
     model = model or ModelParams()
     params = resolve_params(planner, params)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise input_error("run", "seed", f"must be a whole number >= 0, got {seed!r}")
+    check_whole(seed, "run", 0, field="seed")
     path = np.asarray(path, dtype=np.int64)
     if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2:
         raise input_error("run", "path", "needs at least two waypoints as an (N, 2) array of (row, col)")

@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from w2l_mission.errors import W2LError, input_error
+from w2l_mission.errors import W2LError, check_whole, input_error
 from w2l_mission.outputs import prepare_output_dir, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
-from w2l_mission.sim.configs import PAPER_CONFIGS, PlannerConfig, get_config, scenario_params
+from w2l_mission.sim.configs import PAPER_CONFIGS, get_config, scenario_params
 
 DEFAULT_ENVS = ("training", "training-nolanes", "tunnel", "stt")
 DEFAULT_CONFIGS = PAPER_CONFIGS
@@ -74,22 +74,11 @@ class StudySpec:
     simulations: int | None = None
     particles: int | None = None
 
-    def config(self, name: str) -> PlannerConfig:
-        return get_config(name)
-
     def definition(self) -> dict:
         """The JSON-able definition stored in study.json and compared on resume."""
         return {"envs": list(self.envs), "configs": {c: get_config(c).to_json() for c in self.configs},
                 "runs": self.runs, "seed": self.seed,
                 "overrides": {"simulations": self.simulations, "particles": self.particles}}
-
-
-def _whole(value, option: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise input_error(option, None, f"expected a whole number, got {value!r}")
-    if value < minimum:
-        raise input_error(option, None, f"must be >= {minimum}, got {value}")
-    return int(value)
 
 
 def make_spec(envs: Iterable[str] | None = None, configs: Iterable[str] | None = None, runs: int = DEFAULT_RUNS,
@@ -112,9 +101,9 @@ def make_spec(envs: Iterable[str] | None = None, configs: Iterable[str] | None =
         repeated = sorted({v for v in values if values.count(v) > 1})
         if repeated:
             raise input_error(option, None, f"{', '.join(repeated)} given more than once")
-    return StudySpec(envs=envs, configs=configs, runs=_whole(runs, "--runs", 1), seed=_whole(seed, "--seed", 0),
-                     simulations=None if simulations is None else _whole(simulations, "--simulations", 1),
-                     particles=None if particles is None else _whole(particles, "--particles", 1))
+    return StudySpec(envs=envs, configs=configs, runs=check_whole(runs, "--runs", 1), seed=check_whole(seed, "--seed", 0),
+                     simulations=None if simulations is None else check_whole(simulations, "--simulations", 1),
+                     particles=None if particles is None else check_whole(particles, "--particles", 1))
 
 
 def run_seed(seed: int, env: str, config: str, run: int) -> int:
@@ -451,7 +440,7 @@ def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, d
     say = log or (lambda text: print(text, file=sys.stderr))
     began = time.perf_counter()
     outdir = Path(outdir)
-    jobs = default_jobs() if jobs is None else _whole(jobs, "--jobs", 1)
+    jobs = default_jobs() if jobs is None else check_whole(jobs, "--jobs", 1)
 
     scenarios = {env: builtin_scenario(env) for env in spec.envs}
     params = study_params(spec, scenarios)
@@ -553,7 +542,7 @@ def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, d
 # --- replay ------------------------------------------------------------------------------------------------
 
 
-def replay_command(line: dict, spec: StudySpec, outdir: str | Path | None = None) -> str:
+def replay_command(line: dict, spec: StudySpec) -> str:
     """A shell command that replays the run of a results line on its own, giving the same record."""
     extra = "".join(f" --{k} {v}" for k, v in (("simulations", spec.simulations), ("particles", spec.particles))
                     if v is not None)
@@ -609,7 +598,7 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
               "Every run's seed is in `results.jsonl`; this replays one on its own and gives the same record:", ""]
     example = result.lines[0] if result.lines else None
     if example is not None:
-        lines += [f"    {replay_command(example, spec, result.outdir)}", "",
+        lines += [f"    {replay_command(example, spec)}", "",
                   f"(env {example['env']}, configuration {example['config']}, run {example['run']}: "
                   f"{example['outcome']} after {example['steps']} steps.)"]
     return "\n".join(lines) + "\n"
