@@ -13,7 +13,7 @@ from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, paper_params
 from w2l_mission.pomdp.model import (
-    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, STATE_DIM, auv_legal, auv_problem, auv_step, build_model, initial_state,
+    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, auv_problem, auv_step, build_model, initial_state,
 )
 from w2l_mission.pomdp.planner import Decision, OnlinePlanner, check_planner_params
 from w2l_mission.pomdp.search import expected_immediate_cost, seed_numba

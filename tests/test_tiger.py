@@ -2,7 +2,6 @@
 with 0.85), checked against the exact finite-horizon value computed by belief-space recursion."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -7,6 +7,7 @@ interrupted run leaves either the old file or the new one, never half of one.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -60,3 +61,30 @@ def prepare_output_dir(path: str | Path, *, force: bool, option: str = "-o/--out
     if not os.access(path, os.W_OK):
         raise input_error(path, None, "output folder is not writable; choose a writable path")
     return path
+
+
+def to_json_value(value, *, nonfinite: str = "null"):
+    """`value` as plain JSON values: numpy scalars and arrays, tuples, dict keys made plain.
+
+    JSON has no infinity or NaN. `nonfinite="null"` writes them as null (a figure that has no value, e.g.
+    POMCP's budget in a report); `nonfinite="string"` as "inf"/"nan", which float() reads back (parameters
+    that must round-trip, e.g. a study's definition compared on resume).
+    """
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): to_json_value(v, nonfinite=nonfinite) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [to_json_value(v, nonfinite=nonfinite) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        if math.isfinite(value):
+            return value
+        return None if nonfinite == "null" else str(value)
+    return value

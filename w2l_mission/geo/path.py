@@ -8,7 +8,6 @@ command the vehicle follows when it believes it is there: along the path towards
 from __future__ import annotations
 
 import heapq
-from collections import deque
 
 import numpy as np
 from scipy import ndimage

@@ -10,10 +10,9 @@ from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 
 from w2l_mission import __version__
-from w2l_mission.outputs import write_text_atomic
+from w2l_mission.outputs import to_json_value, write_text_atomic
 from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
 
 VERSIONED = ("numpy", "numba", "shapely", "pyproj", "rasterio", "pyogrio", "rerun-sdk", "matplotlib", "scipy")
@@ -29,22 +28,6 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _finite_or_none(value):
-    return value if isinstance(value, (int, str)) or (isinstance(value, float) and math.isfinite(value)) else None
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return _finite_or_none(float(obj))
-    return obj
-
-
 def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
     scenario = result.scenario
     grid = scenario.grid
@@ -52,7 +35,7 @@ def report_dict(result: PlanResult, plan, files: dict[str, str]) -> dict:
     surface_points = [{"waypoint": wp.index, "lon": wp.lon, "lat": wp.lat, "eta_s": wp.eta_s,
                        "cumulative_risk": wp.cumulative_risk} for wp in plan.waypoints if wp.is_surface]
     mission = scenario.mission
-    return _clean({
+    return to_json_value({
         "mission": {"name": scenario.name, "file": str(mission.source) if mission and mission.source else None,
                     "start_lonlat": list(mission.start) if mission and mission.start else None,
                     "goal_lonlat": list(mission.goal) if mission and mission.goal else None,

@@ -11,12 +11,12 @@ uses, so a study run can be replayed with `w2l run`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from types import MappingProxyType
 
 from w2l_mission.errors import input_error
+from w2l_mission.outputs import to_json_value
 from w2l_mission.params import PLANNERS, PlannerParams, paper_params
 
 _PARAM_FIELDS = tuple(f.name for f in fields(PlannerParams) if f.name != "name")
@@ -43,15 +43,8 @@ class PlannerConfig:
         return resolve_params(self.planner, params, source=f"planner configuration {self.name!r}")
 
     def to_json(self) -> dict:
-        return {"planner": self.planner, "overrides": {k: _json_value(v) for k, v in self.overrides.items()},
+        return {"planner": self.planner, "overrides": to_json_value(dict(self.overrides), nonfinite="string"),
                 "description": self.description}
-
-
-def _json_value(value):
-    # JSON has no infinity; POMCP's budget is inf. Write it as a string that float() reads back.
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return value
 
 
 def _check(config: PlannerConfig) -> PlannerConfig:

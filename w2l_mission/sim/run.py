@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from w2l_mission.errors import check_whole, input_error
+from w2l_mission.outputs import to_json_value
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, STATIC_PLANNERS, ModelParams, PlannerParams, paper_params
 from w2l_mission.pomdp import belief as bel
@@ -70,23 +71,7 @@ class RunRecord:
 
     def to_json(self) -> dict:
         """A dict of plain Python values (json.dumps-able; inf/nan become None)."""
-        out = {}
-        for key, value in asdict(self).items():
-            out[key] = _plain(value)
-        return out
-
-
-def _plain(value):
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    return value
+        return to_json_value(asdict(self))
 
 
 def default_max_steps(path_length: int, model: ModelParams) -> int:

@@ -19,7 +19,6 @@ Files in the study folder:
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -33,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from w2l_mission.errors import W2LError, check_whole, input_error
-from w2l_mission.outputs import prepare_output_dir, write_text_atomic
+from w2l_mission.outputs import prepare_output_dir, to_json_value, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
 from w2l_mission.sim.configs import PAPER_CONFIGS, get_config, scenario_params
@@ -424,7 +423,7 @@ def _clear_own_files(outdir: Path) -> None:
 
 
 def _params_json(params: PlannerParams) -> dict:
-    return {k: (str(v) if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(params).items()}
+    return to_json_value(asdict(params), nonfinite="string")
 
 
 def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, dask: str | None = None,
@@ -578,7 +577,7 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
     if command:
         lines += ["Command:", "", f"    {command}", ""]
     lines += [f"- environments: {', '.join(spec.envs)}",
-              f"- planner configurations: " + "; ".join(f"`{c}` ({get_config(c).description})" for c in spec.configs),
+              "- planner configurations: " + "; ".join(f"`{c}` ({get_config(c).description})" for c in spec.configs),
               f"- runs per cell: {spec.runs}; study seed: {spec.seed}"]
     overrides = {k: v for k, v in (("simulations", spec.simulations), ("particles", spec.particles)) if v is not None}
     lines.append(f"- overrides: {', '.join(f'{k} = {v}' for k, v in overrides.items())}" if overrides
