@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from w2l_mission.errors import W2LError
-from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT, GridMap
-from w2l_mission.geo.path import astar_path, direction_field
+from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT
 from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, paper_params
 from w2l_mission.pomdp.model import (
     LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, auv_problem, auv_step, build_model, initial_state,
@@ -178,20 +177,6 @@ def test_planner_computes_the_expected_cost_of_the_played_action():
 
 
 # --- whole runs ----------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def lanes_grid():
-    """The small ENV-TRAINING-like grid of tests/test_run.py: two obstacles, two lanes across the path."""
-    classes = np.zeros((16, 26), np.int8)
-    classes[0:9, 6:9] = LAND
-    classes[7:16, 16:19] = LAND
-    for cols in (slice(10, 14), slice(20, 24)):
-        band = classes[:, cols]
-        band[band == 0] = NO_SURFACE
-    grid = GridMap.synthetic(classes, name="mini-training")
-    path = astar_path(grid, (13, 1), (2, 25), clearance_m=1)
-    return classes, path, direction_field(classes, path)
-
-
 def test_paper_parameters_given_explicitly_run_exactly_as_before(lanes_grid):
     classes, path, direction = lanes_grid
     base = replace(PAPER, simulations=300, particles=300)
@@ -199,6 +184,17 @@ def test_paper_parameters_given_explicitly_run_exactly_as_before(lanes_grid):
     a = run_once(classes, path, direction, planner="cc-pomcp", params=base, seed=3)
     b = run_once(classes, path, direction, planner="cc-pomcp", params=explicit, seed=3)
     assert a.actions == b.actions and a.failed_fraction == b.failed_fraction and a.c_hat == b.c_hat
+    # ... and that behaviour is the paper's budget update: a deterministic, cost-free step divides by gamma
+    # (with expected_cost_budget on it would shrink instead).
+    checked = 0
+    for t in range(1, a.steps):
+        if a.p_lo[t - 1] in (0.0, 1.0):
+            assert a.c_hat[t] == pytest.approx(a.c_hat[t - 1] / base.gamma)
+            checked += 1
+    assert checked > 10
+    switched = run_once(classes, path, direction, planner="cc-pomcp",
+                        params=replace(base, expected_cost_budget=1), seed=3)
+    assert switched.c_hat != a.c_hat
 
 
 def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lanes_grid):

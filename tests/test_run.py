@@ -22,20 +22,6 @@ def fast(planner, **changes):
     return replace(paper_params(planner), **{**FAST, **changes})
 
 
-@pytest.fixture(scope="module")
-def lanes_grid():
-    """16 x 26: two obstacles and two 4-cell-wide shipping lanes across the path (like ENV-TRAINING)."""
-    classes = np.zeros((16, 26), np.int8)
-    classes[0:9, 6:9] = LAND
-    classes[7:16, 16:19] = LAND
-    for cols in (slice(10, 14), slice(20, 24)):
-        band = classes[:, cols]
-        band[band == 0] = NO_SURFACE
-    grid = GridMap.synthetic(classes, name="mini-training")
-    path = astar_path(grid, (13, 1), (2, 25), clearance_m=1)
-    return classes, path, direction_field(classes, path)
-
-
 def test_record_is_complete_and_consistent(lanes_grid):
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="cc-pomcp", params=fast("cc-pomcp"), seed=3,
