@@ -1,7 +1,7 @@
 """The published study (docs/RESULTS.md) reproduces exactly: every run is seeded, so rerunning the study
 gives the same results, and docs/figures/summary.csv must match it in everything but the timings.
 
-Slow (about 1.5 minutes on 2 cores): `python -m pytest -m slow`.
+Slow (about 2.5 minutes on 2 cores): `python -m pytest -m slow`.
 """
 
 import csv
