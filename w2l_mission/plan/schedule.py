@@ -25,7 +25,7 @@ from scipy.stats import beta
 from w2l_mission.params import ModelParams
 from w2l_mission.sim.run import default_max_steps
 from w2l_mission.pomdp.model import (
-    ACTIVE, CAUSE_NAMES, DC, DR, FAILED, GOAL, LOCALIZE, MOVE, STATUS, TC, TR, move_available, transition,
+    ACTIVE, CAUSE_NAMES, DC, DR, FAILED, GOAL, LOCALIZE, MOVE, STATUS, TC, TR, move_available, sampled_transition,
 )
 
 # outcome codes of one simulated execution
@@ -61,10 +61,7 @@ def _simulate_fixed_policy(mi, mf, path_index, schedule, kind, k, start_r, start
                     action = LOCALIZE
             elif moves_since_fix >= k:
                 action = LOCALIZE
-            u = np.random.random()
-            z_row = np.random.standard_normal()
-            z_col = np.random.standard_normal()
-            _r, _c, _o, terminal, why = transition(state, action, u, z_row, z_col, mi, mf)
+            _r, _c, _o, terminal, why = sampled_transition(state, action, mi, mf)
             if action == LOCALIZE:
                 surfacings[run] += 1
                 moves_since_fix = 0

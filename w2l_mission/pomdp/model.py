@@ -224,16 +224,22 @@ def transition(state, action, u, z_row, z_col, mi, mf):
     return reward, 0.0, np.int64(fr * w + fc), False, CAUSE_NONE
 
 
-
-@njit(STEP_SIG, cache=True, nogil=True)
-def auv_step(state, action, mi, mf):
-    """The generative model for the search: draws its own noise from numba's stream."""
+@njit(cache=True, nogil=True)
+def sampled_transition(state, action, mi, mf):
+    """`transition` with its draws from numba's stream: the motion outcome always, the GPS error only for
+    a fix with GPS noise set (so a noise-free model draws one number per step)."""
     u = np.random.random()
     z_row = z_col = 0.0
     if action == LOCALIZE and mf[MF_GPS_SIGMA] > 0.0:
         z_row = np.random.standard_normal()
         z_col = np.random.standard_normal()
-    r, c, o, terminal, cause = transition(state, action, u, z_row, z_col, mi, mf)
+    return transition(state, action, u, z_row, z_col, mi, mf)
+
+
+@njit(STEP_SIG, cache=True, nogil=True)
+def auv_step(state, action, mi, mf):
+    """The generative model for the search."""
+    r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
     return r, c, o, terminal
 
 
@@ -248,12 +254,7 @@ def auv_rollout(state, steps_left, gamma, mi, mf):
             action = LOCALIZE
         else:
             break  # stuck (cannot happen with exact fixes: a fix puts the dead-reckoned cell on a route)
-        u = np.random.random()
-        z_row = z_col = 0.0
-        if action == LOCALIZE and mf[MF_GPS_SIGMA] > 0.0:
-            z_row = np.random.standard_normal()
-            z_col = np.random.standard_normal()
-        r, c, o, terminal, cause = transition(state, action, u, z_row, z_col, mi, mf)
+        r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
         g_r += discount * r
         g_c += discount * c
         discount *= gamma
