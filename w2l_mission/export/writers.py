@@ -17,6 +17,7 @@ import csv
 import io
 import json
 import xml.etree.ElementTree as ET
+from functools import partial
 from pathlib import Path
 
 from w2l_mission.errors import input_error
@@ -168,6 +169,14 @@ def _point_name(plan: MissionPlan, index: int) -> str:
     return f"WP{index:03d}-{'SURF' if wp.is_surface else 'TRAN'}"
 
 
+def _sub_element(namespace: str, parent: ET.Element, tag: str, text: str | None = None, **attrs: str) -> ET.Element:
+    """A child `tag` of `parent` in `namespace`, with optional text and attributes (GPX and KML alike)."""
+    node = ET.SubElement(parent, f"{{{namespace}}}{tag}", attrs)
+    if text is not None:
+        node.text = text
+    return node
+
+
 GPX_NS = "http://www.topografix.com/GPX/1/1"
 
 
@@ -176,11 +185,7 @@ def render_gpx(plan: MissionPlan) -> str:
     # and exporting must work on a plain install. The tests read the file back with gpxpy.
     ET.register_namespace("", GPX_NS)
 
-    def el(parent: ET.Element, tag: str, text: str | None = None, **attrs: str) -> ET.Element:
-        node = ET.SubElement(parent, f"{{{GPX_NS}}}{tag}", attrs)
-        if text is not None:
-            node.text = text
-        return node
+    el = partial(_sub_element, GPX_NS)
 
     root = ET.Element(f"{{{GPX_NS}}}gpx", {"version": "1.1", "creator": "w2l-mission"})
     route = el(root, "rte")
@@ -217,11 +222,7 @@ def _kml_coord(lon: float, lat: float, depth_m: float) -> str:
 def render_kml(plan: MissionPlan) -> str:
     ET.register_namespace("", KML_NS)
 
-    def el(parent: ET.Element, tag: str, text: str | None = None, **attrs: str) -> ET.Element:
-        node = ET.SubElement(parent, f"{{{KML_NS}}}{tag}", attrs)
-        if text is not None:
-            node.text = text
-        return node
+    el = partial(_sub_element, KML_NS)
 
     root = ET.Element(f"{{{KML_NS}}}kml")
     doc = el(root, "Document")
