@@ -59,7 +59,7 @@ def _coerce(name, text):
 
 def parse_config(spec: str):
     """'NAME[:k=v,...]' -> (label, base planner, PlannerParams)."""
-    from w2l_mission.params import paper_params
+    from w2l_mission.params import default_params
 
     name, _, rest = spec.partition(":")
     label, _, base = name.partition("@")
@@ -75,7 +75,7 @@ def parse_config(spec: str):
         pass
     if params is None:
         planner = name if name in ("cc-pomcp", "pomcp") else "cc-pomcp"
-        params = paper_params(planner)
+        params = default_params(planner)
     changes = {}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
@@ -93,12 +93,13 @@ def _one(job):
     wall = time.perf_counter() - t0
     out = dict(env=env, label=label, seed=seed, failed=rec.outcome == "failed", timeout=rec.outcome == "timeout",
                ccp=rec.cumulative_collision_pct, loc=rec.localizations, steps=rec.steps,
-               ms=1000 * float(np.mean(rec.planning_time_s)), wall=wall)
+               ms=1000 * float(np.mean(rec.planning_time_s)), wall=wall,
+               mix=float(np.mean([0.0 < p < 1.0 for p in rec.p_lo])), lam=float(np.max(rec.lam)))
     if per_step:
         # index every step by the path waypoint nearest the dead-reckoned cell before it
         path = np.asarray(sc.path)
         idx = [int(np.argmin(np.abs(path - rec.dr_cells[t]).sum(axis=1))) for t in range(rec.steps)]
-        out.update(idx=idx, frac=list(rec.failed_fraction), c_hat=list(rec.c_hat), lam=list(rec.lam),
+        out.update(idx=idx, frac=list(rec.failed_fraction), c_hat=list(rec.c_hat), lams=list(rec.lam),
                    actions=list(rec.actions))
     return out
 
@@ -112,7 +113,7 @@ def run_jobs(jobs, workers):
 
 def table(results, envs, labels):
     head = (f"{'env':<17} {'config':<16} {'runs':>4} {'fail':>5} {'ccp mean':>8} {'ccp std':>7} {'>10%':>5} "
-            f"{'loc':>5} {'steps':>5} {'ms/dec':>6}")
+            f"{'loc':>5} {'steps':>5} {'mix %':>5} {'lam max':>8} {'ms/dec':>6}")
     lines = [head, "-" * len(head)]
     for env in envs:
         for label in labels:
@@ -124,6 +125,7 @@ def table(results, envs, labels):
                 f"{env:<17} {label:<16} {len(rows):>4} {np.mean([r['failed'] for r in rows]):>5.2f} "
                 f"{ccp.mean():>8.2f} {ccp.std():>7.2f} {np.mean(ccp > THRESHOLD_PCT):>5.2f} "
                 f"{np.mean([r['loc'] for r in rows]):>5.1f} {np.mean([r['steps'] for r in rows]):>5.1f} "
+                f"{100 * np.mean([r['mix'] for r in rows]):>5.1f} {np.median([r['lam'] for r in rows]):>8.1f} "
                 f"{np.mean([r['ms'] for r in rows]):>6.2f}")
     return "\n".join(lines)
 
@@ -143,7 +145,7 @@ def per_step_table(results, env):
                 frac[i] += r["frac"][t]
                 locs[i] += r["actions"][t] == "localize"
                 chat[i].append(r["c_hat"][t])
-                lam[i].append(r["lam"][t])
+                lam[i].append(r["lams"][t])
         frac *= 100.0 / len(rows)
         lines.append(f"{env} / {label}: per path index (cell, class), mean failed % there, cumulative %, "
                      f"localizations per run there, mean budget c_hat and lambda seen there")

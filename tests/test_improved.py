@@ -1,6 +1,5 @@
-"""The `cc-pomcp+` departures from the paper (docs/THRESHOLD.md): the parameters that switch them on, that
-their defaults leave the paper's CC-POMCP exactly as it was, the no-fix-in-a-lane rule, the belief's expected
-immediate cost C(b, a), and the budget charged with it."""
+"""The product's CC-POMCP against the paper's configuration (docs/THRESHOLD.md): the parameters that tell them
+apart, the no-fix-in-a-lane rule, the belief's expected immediate cost C(b, a), and the budget charged with it."""
 
 import math
 from dataclasses import replace
@@ -10,7 +9,7 @@ import pytest
 
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT
-from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, paper_params
+from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import (
     LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, auv_step, build_model, initial_state,
 )
@@ -19,7 +18,7 @@ from w2l_mission.solver.search import expected_immediate_cost, seed_numba
 from w2l_mission.sim.run import run_once
 
 PAPER = paper_params("cc-pomcp")
-PLUS = replace(PAPER, **IMPROVED_CC_POMCP_OVERRIDES)
+PLUS = default_params("cc-pomcp")
 EXACT = ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0, reinvigoration=0.0)
 
 
@@ -40,19 +39,22 @@ def state_at(true_cell, dr_cell, fixed=0):
 
 
 # --- parameters ----------------------------------------------------------------------------------------
-def test_defaults_are_the_papers_behaviour():
-    assert PlannerParams().fix_outside_no_surface == 0 and PlannerParams().expected_cost_budget == 0
+def test_defaults_are_the_whole_mission_bound_and_the_paper_is_its_own_configuration():
+    assert PlannerParams() == PLUS
+    assert PLUS.fix_outside_no_surface == 1 and PLUS.expected_cost_budget == 1 and PLUS.gamma == 1.0
+    assert (PLUS.horizon, PLUS.lambda_step) == ("moves", "harmonic")
     for planner in ("cc-pomcp", "pomcp"):
         p = paper_params(planner)
-        assert p.fix_outside_no_surface == 0 and p.expected_cost_budget == 0
+        assert p.fix_outside_no_surface == 0 and p.expected_cost_budget == 0 and p.horizon == "steps"
+    assert paper_params("cc-pomcp") == replace(PLUS, **PAPER_CC_POMCP_OVERRIDES)
     assert lane_corridor().mf[MF_FIX_OUTSIDE_NS] == 0.0
     assert lane_corridor(PLUS).mf[MF_FIX_OUTSIDE_NS] == 1.0
 
 
-def test_improved_overrides_are_valid_and_keep_the_threshold():
+def test_both_configurations_are_valid_and_share_the_threshold():
     assert check_planner_params(PLUS) is PLUS
+    assert check_planner_params(PAPER) is PAPER
     assert PLUS.c_hat == PAPER.c_hat == 0.10
-    assert PLUS.gamma == 1.0 and PLUS.depth >= 15  # ENV-TUNNEL: 15 moves between safe fixes
 
 
 @pytest.mark.parametrize("name", ["fix_outside_no_surface", "expected_cost_budget"])
@@ -72,11 +74,13 @@ def test_mission_file_rules_cover_the_new_fields():
 
     from w2l_mission.config import mission_from_dict
 
-    for spelling in (1, True):
+    for spelling in (0, False):
         data = {"name": "t", "cell_size_m": 50.0, "map": {"ascii": "envs/training.txt"},
-                "planner": {"fix_outside_no_surface": spelling, "expected_cost_budget": spelling}}
+                "planner": {"fix_outside_no_surface": spelling, "expected_cost_budget": spelling,
+                            "horizon": "steps", "lambda_step": "constant"}}
         params = mission_from_dict(data, folder=Path(__file__).resolve().parent.parent / "missions").planners["cc-pomcp"]
-        assert (params.fix_outside_no_surface, params.expected_cost_budget) == (1, 1)
+        assert (params.fix_outside_no_surface, params.expected_cost_budget) == (0, 0)
+        assert (params.horizon, params.lambda_step) == ("steps", "constant")
 
 
 # --- the no-fix-in-a-lane rule -------------------------------------------------------------------------
@@ -136,18 +140,18 @@ def test_expected_immediate_cost_is_the_failing_fraction():
 def _decision(action, a_lo, a_hi, p_lo, qc, expected):
     return Decision(action=action, a_lo=a_lo, a_hi=a_hi, p_lo=p_lo, lam=0.0, c_hat=0.1, nodes=1,
                     root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=np.asarray(qc, float),
-                    expected_cost=expected)
+                    root_se=np.zeros(2), expected_cost=expected)
 
 
 def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
     problem = lane_corridor(PLUS).problem()
     planner = OnlinePlanner(problem, replace(PLUS, simulations=10))
     planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0], 0.03), 0.0)   # the vehicle paid 0
-    assert planner.c_hat == pytest.approx(0.10 - 0.03)
+    assert planner.c_hat == pytest.approx((0.10 - 0.03) / 0.97)
     before = planner.c_hat
     d = _decision(MOVE, LOCALIZE, MOVE, 0.25, [0.3, 0.02], 0.01)
     planner.observe(d, 0.0)
-    assert planner.c_hat == pytest.approx((before - 0.75 * 0.01 - 0.25 * 0.02) / (1.0 * 0.75))
+    assert planner.c_hat == pytest.approx((before - 0.75 * 0.01 - 0.25 * 0.02) / (1.0 * 0.75 * 0.99))
     planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0], 0.5), 0.0)
     assert planner.c_hat == 0.0  # never below 0
 
@@ -177,15 +181,11 @@ def test_planner_computes_the_expected_cost_of_the_played_action():
 
 
 # --- whole runs ----------------------------------------------------------------------------------------
-def test_paper_parameters_given_explicitly_run_exactly_as_before(lanes_grid):
+def test_paper_budget_divides_by_gamma_and_the_products_spends_the_expected_cost(lanes_grid):
     classes, path, direction = lanes_grid
     base = replace(PAPER, simulations=300, particles=300)
-    explicit = replace(base, fix_outside_no_surface=0, expected_cost_budget=0)
     a = run_once(classes, path, direction, planner="cc-pomcp", params=base, seed=3)
-    b = run_once(classes, path, direction, planner="cc-pomcp", params=explicit, seed=3)
-    assert a.actions == b.actions and a.failed_fraction == b.failed_fraction and a.c_hat == b.c_hat
-    # ... and that behaviour is the paper's budget update: a deterministic, cost-free step divides by gamma
-    # (with expected_cost_budget on it would shrink instead).
+    # the paper's budget update: a deterministic, cost-free step divides by gamma
     checked = 0
     for t in range(1, a.steps):
         if a.p_lo[t - 1] in (0.0, 1.0):
@@ -202,7 +202,7 @@ def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lan
     params = replace(PLUS, simulations=300, particles=300)
     for seed in range(3):
         rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=seed)
-        assert rec.failure_cause != "no-surface"
+        # (a fix just outside a lane may still find the vehicle inside it: the rule is about what it knows)
         for t, action in enumerate(rec.actions):
             if action == "localize":
                 assert classes[tuple(rec.dr_cells[t])] != NO_SURFACE

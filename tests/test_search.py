@@ -9,11 +9,12 @@ import pytest
 
 from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
-from w2l_mission.params import ModelParams, paper_params
+from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    draw_from_mixture, root_mixture, seed_numba, ucb_select, update_c_hat, update_lambda,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, draw_from_mixture, root_mixture, root_std_errs, seed_numba, ucb_select,
+    update_c_hat, update_lambda,
 )
 
 ALL = 0b111
@@ -23,8 +24,11 @@ def arr(*values, dtype=np.float64):
     return np.array(values, dtype=dtype)
 
 
-def u(n):
-    return math.sqrt(math.log(n + 1) / (n + 1))
+def mix(n, q_r, q_c, mask, lam, c_hat, nu, se=None, cost_se=None):
+    """root_mixture with the standard errors given, 0 (exact estimates) where not."""
+    zeros = np.zeros(len(n))
+    return root_mixture(n, q_r, q_c, mask, lam, c_hat, nu, zeros if se is None else se,
+                        zeros if cost_se is None else cost_se)
 
 
 # --- in-tree UCB --------------------------------------------------------------------------------------
@@ -45,18 +49,21 @@ def test_ucb_maximises_the_lagrangian_plus_exploration():
     assert ucb_select(n_h, n_ha, arr(100.0, 0, 0), q_c, 0b110, 0.0, 0.0) != 0
 
 
+SE = arr(0.1, 0.1)  # standard errors that make a difference of 0.05 a near-tie at nu = 1
+
+
 # --- root mixture ---------------------------------------------------------------------------------------
 def test_mixture_plays_the_costlier_action_when_it_fits_the_budget():
     # Two near-tied actions (within the tolerance); the costlier one is under the budget: play it.
     n, q_r, q_c = arr(1000, 1000, dtype=np.int64), arr(5.0, 5.05), arr(0.02, 0.08)
-    a_lo, a_hi, p_lo = root_mixture(n, q_r, q_c, 0b11, 0.0, 0.10, 1.0)
+    a_lo, a_hi, p_lo = mix(n, q_r, q_c, 0b11, 0.0, 0.10, 1.0, SE)
     assert (a_lo, a_hi, p_lo) == (0, 1, 0.0)
     assert draw_from_mixture(a_lo, a_hi, p_lo) == 1
 
 
 def test_mixture_falls_back_to_the_safest_action_when_the_budget_is_unreachable():
     n, q_r, q_c = arr(1000, 1000, dtype=np.int64), arr(5.0, 5.05), arr(0.30, 0.50)
-    a_lo, a_hi, p_lo = root_mixture(n, q_r, q_c, 0b11, 0.0, 0.10, 1.0)
+    a_lo, a_hi, p_lo = mix(n, q_r, q_c, 0b11, 0.0, 0.10, 1.0, SE)
     assert (a_lo, a_hi, p_lo) == (0, 1, 1.0)
     assert draw_from_mixture(a_lo, a_hi, p_lo) == 0
 
@@ -64,39 +71,66 @@ def test_mixture_falls_back_to_the_safest_action_when_the_budget_is_unreachable(
 @pytest.mark.parametrize("c_hat", [0.05, 0.1, 0.25])
 def test_mixture_probability_makes_the_expected_cost_equal_the_budget(c_hat):
     n, q_r, q_c = arr(1000, 1000, dtype=np.int64), arr(5.05, 5.0), arr(0.30, 0.02)
-    a_lo, a_hi, p_lo = root_mixture(n, q_r, q_c, 0b11, 0.0, c_hat, 1.0)
+    a_lo, a_hi, p_lo = mix(n, q_r, q_c, 0b11, 0.0, c_hat, 1.0, SE)
     assert (a_lo, a_hi) == (1, 0)  # lo = lower cost, hi = higher cost (not inverted)
     assert p_lo == pytest.approx((c_hat - q_c[a_hi]) / (q_c[a_lo] - q_c[a_hi]))
     assert 0 < p_lo < 1
     assert p_lo * q_c[a_lo] + (1 - p_lo) * q_c[a_hi] == pytest.approx(c_hat)
 
 
-def test_mixture_tolerance_is_nu_times_u_a_plus_u_best():
-    # Best action 0; action 1 exactly at / just beyond the tolerance nu*(u(a)+u(a*)).
+def test_mixture_tolerance_is_nu_standard_errors():
+    # Best action 0; action 1 exactly at / just beyond the tolerance nu*(s(a)+s(a*)), s the standard errors.
     n = arr(400, 100, dtype=np.int64)
-    tol = 0.5 * (u(100) + u(400))
+    se = arr(0.4, 1.1)
+    tol = 0.5 * (se[0] + se[1])
     q_c = arr(0.5, 0.0)  # action 1 is the cheap one: it is a_lo only when inside the tolerance
-    inside = root_mixture(n, arr(3.0, 3.0 - tol * 0.999), q_c, 0b11, 0.0, 0.1, 0.5)
-    outside = root_mixture(n, arr(3.0, 3.0 - tol * 1.001), q_c, 0b11, 0.0, 0.1, 0.5)
+    inside = mix(n, arr(3.0, 3.0 - tol * 0.999), q_c, 0b11, 0.0, 0.1, 0.5, se)
+    outside = mix(n, arr(3.0, 3.0 - tol * 1.001), q_c, 0b11, 0.0, 0.1, 0.5, se)
     assert inside[:2] == (1, 0)
     assert outside[:2] == (0, 0) and outside[2] == 1.0  # only the best remains, and it is over budget
+    # the same values on a scale 100 times larger, with errors to match: the same policy
+    assert mix(n, arr(300.0, 300.0 - 100 * tol * 0.999), q_c, 0b11, 0.0, 0.1, 0.5, 100 * se) == inside
+
+
+def test_costs_within_their_standard_errors_are_not_told_apart():
+    # Both over budget; the cheaper-looking action is cheaper only by noise: the better reward is played,
+    # not the one the noise favours (with a large lambda it would otherwise be played for ever).
+    n = arr(1000, 1000, dtype=np.int64)
+    q_r, q_c = arr(-15.0, -18.0), arr(0.057, 0.044)
+    se, cost_se = arr(500.0, 400.0), arr(0.007, 0.007)
+    assert mix(n, q_r, q_c, 0b11, 60000.0, 0.03, 1.0, se, cost_se) == (0, 0, 1.0)
+    # a difference the estimates do show: the cheaper action is the safe one
+    assert mix(n, q_r, q_c, 0b11, 60000.0, 0.03, 1.0, se, cost_se / 10)[:2] == (1, 0)
+
+
+def test_root_standard_errors_are_those_of_the_returns():
+    rng = np.random.default_rng(0)
+    g_r = rng.normal(5.0, 3.0, size=(2, 50))
+    g_c = (rng.random((2, 50)) < 0.2).astype(float)
+    lam = 7.0
+    n = arr(50, 50, dtype=np.int64)
+    out, out_cost = np.zeros(2), np.zeros(2)
+    root_std_errs(n, g_r.mean(1), g_c.mean(1), (g_r ** 2).sum(1), (g_r * g_c).sum(1), (g_c ** 2).sum(1), lam,
+                  out, out_cost)
+    np.testing.assert_allclose(out, (g_r - lam * g_c).std(1, ddof=1) / math.sqrt(50))
+    np.testing.assert_allclose(out_cost, g_c.std(1, ddof=1) / math.sqrt(50))
 
 
 def test_mixture_uses_the_lagrangian_value_to_pick_the_best():
     # With lambda large the cheap action becomes the best even though its Q_R is lower.
     n = arr(500, 500, dtype=np.int64)
     q_r, q_c = arr(10.0, 8.0), arr(0.5, 0.0)
-    assert root_mixture(n, q_r, q_c, 0b11, 0.0, 1.0, 0.0)[:2] == (0, 0)
-    assert root_mixture(n, q_r, q_c, 0b11, 10.0, 1.0, 0.0)[:2] == (1, 1)
+    assert mix(n, q_r, q_c, 0b11, 0.0, 1.0, 0.0)[:2] == (0, 0)
+    assert mix(n, q_r, q_c, 0b11, 10.0, 1.0, 0.0)[:2] == (1, 1)
 
 
 def test_mixture_ignores_unvisited_and_illegal_actions():
     n = arr(0, 50, 50, dtype=np.int64)
     q_r, q_c = arr(0.0, 1.0, 1.0), arr(0.0, 0.9, 0.0)
-    a_lo, a_hi, _ = root_mixture(n, q_r, q_c, ALL, 0.0, 0.1, 1.0)
+    a_lo, a_hi, _ = mix(n, q_r, q_c, ALL, 0.0, 0.1, 1.0)
     assert 0 not in (a_lo, a_hi)
-    assert root_mixture(n, q_r, q_c, 0b010, 0.0, 0.1, 1.0)[:2] == (1, 1)
-    assert root_mixture(arr(0, 0, dtype=np.int64), arr(0.0, 0.0), arr(0.0, 0.0), 0b10, 0.0, 0.1, 1.0) == (1, 1, 1.0)
+    assert mix(n, q_r, q_c, 0b010, 0.0, 0.1, 1.0)[:2] == (1, 1)
+    assert mix(arr(0, 0, dtype=np.int64), arr(0.0, 0.0), arr(0.0, 0.0), 0b10, 0.0, 0.1, 1.0) == (1, 1, 1.0)
 
 
 def test_draw_from_mixture_follows_the_mixture_and_only_draws_when_mixing():
@@ -115,27 +149,48 @@ def test_draw_from_mixture_follows_the_mixture_and_only_draws_when_mixing():
 
 
 # --- lambda and budget updates --------------------------------------------------------------------------
-def test_lambda_update_is_clipped_to_0_and_lambda_max():
-    assert update_lambda(1.0, 0.3, 0.1, 0.5, 10.0) == pytest.approx(1.0 + 0.5 * 0.2)
-    assert update_lambda(0.01, 0.0, 0.1, 1.0, 10.0) == 0.0
-    assert update_lambda(9.99, 1.0, 0.1, 1.0, 10.0) == 10.0
+def test_constant_lambda_step_is_the_papers_and_is_clipped():
+    assert update_lambda(1.0, 0.3, 0.1, 0.5, 10.0, LAMBDA_CONSTANT, 1) == pytest.approx(1.0 + 0.5 * 0.2)
+    assert update_lambda(0.01, 0.0, 0.1, 1.0, 10.0, LAMBDA_CONSTANT, 1) == 0.0
+    assert update_lambda(9.99, 1.0, 0.1, 1.0, 10.0, LAMBDA_CONSTANT, 1) == 10.0
+
+
+def test_harmonic_lambda_step_goes_by_the_sign_with_a_shrinking_step():
+    # alpha * lambda_max / (n + 1), up when the greedy action is over budget, down when under, clipped
+    assert update_lambda(50.0, 0.3, 0.1, 1.0, 100.0, LAMBDA_HARMONIC, 3) == pytest.approx(75.0)
+    assert update_lambda(50.0, 0.3001, 0.1, 1.0, 100.0, LAMBDA_HARMONIC, 3) == pytest.approx(75.0)  # sign only
+    assert update_lambda(50.0, 0.05, 0.1, 0.5, 100.0, LAMBDA_HARMONIC, 9) == pytest.approx(45.0)
+    assert update_lambda(50.0, 0.1, 0.1, 1.0, 100.0, LAMBDA_HARMONIC, 9) == 50.0
+    assert update_lambda(90.0, 1.0, 0.1, 1.0, 100.0, LAMBDA_HARMONIC, 1) == 100.0
+    # the steps add up to any distance (sum 1/n diverges) but each gets small: from lambda_max to a
+    # multiplier of 3 and back within 2000 simulations, ending within a step of 100/2001 of it
+    lam, target = 100.0, 3.0
+    for n in range(1, 2001):
+        lam = update_lambda(lam, 0.3 if lam < target else 0.0, 0.1, 1.0, 100.0, LAMBDA_HARMONIC, n)
+    assert abs(lam - target) <= 100.0 / 2001 + 1e-9
 
 
 def test_lambda_max_formula():
-    p = paper_params("cc-pomcp")  # tau = 0 -> c_hat
-    assert lambda_max(p, -103.0, 100.0) == pytest.approx(203.0 / (0.1 * (1 - 0.9)))
-    assert lambda_max(replace(p, tau=0.5), -103.0, 100.0) == pytest.approx(203.0 / (0.5 * 0.1))
-    assert lambda_max(replace(p, gamma=1.0), -1.0, 1.0) == math.inf
+    # the return's range over a simulation (depth discounted horizon steps, 2 depth + 1 others) over tau
+    p = paper_params("cc-pomcp")  # tau = 0 -> c_hat; depth 8, gamma 0.9
+    discounted = (1 - 0.9 ** 8) / (1 - 0.9)
+    assert lambda_max(p, -103.0, 100.0) == pytest.approx(203.0 * (discounted + 17) / 0.1)
+    assert lambda_max(replace(p, tau=0.5), -103.0, 100.0) == pytest.approx(203.0 * (discounted + 17) / 0.5)
+    # finite for gamma = 1: the horizon bounds the return
+    assert lambda_max(replace(p, gamma=1.0), -1.0, 1.0) == pytest.approx(2.0 * (8 + 17) / 0.1)
+    assert lambda_max(replace(p, c_hat=math.inf), -1.0, 1.0) == 0.0
 
 
 def test_budget_update_deterministic_and_mixed():
     assert update_c_hat(0.1, 0.0, 0.9, False, 1.0, 0.0) == pytest.approx(0.1 / 0.9)
     assert update_c_hat(0.1, 1.0, 0.9, False, 1.0, 0.0) == 0.0  # never negative
-    c_hat, c_t, gamma, p, q_other = 0.1, 0.0, 0.9, 0.4, 0.05
-    expected = (c_hat - p * c_t - (1 - p) * q_other) / (gamma * p)
+    # a step that fails with probability c_t: the run that goes on has the rest, over its survival
+    assert update_c_hat(0.1, 0.04, 1.0, False, 1.0, 0.0) == pytest.approx(0.06 / 0.96)
+    c_hat, c_t, gamma, p, q_other = 0.1, 0.02, 0.9, 0.4, 0.05
+    expected = (c_hat - p * c_t - (1 - p) * q_other) / (gamma * p * (1 - c_t))
     assert update_c_hat(c_hat, c_t, gamma, True, p, q_other) == pytest.approx(expected)
-    # the played action's budget plus the other's expected cost gives back c_hat
-    assert p * (gamma * expected + c_t) + (1 - p) * q_other == pytest.approx(c_hat)
+    # the played action's cost and its surviving budget plus the other's expected cost give back c_hat
+    assert p * (c_t + (1 - c_t) * gamma * expected) + (1 - p) * q_other == pytest.approx(c_hat)
 
 
 def test_planner_budget_update_uses_the_played_actions_probability_and_the_other_actions_cost():
@@ -143,7 +198,7 @@ def test_planner_budget_update_uses_the_played_actions_probability_and_the_other
     planner = OnlinePlanner(problem, replace(paper_params("cc-pomcp"), simulations=10))
     q_c = np.array([0.3, 0.02])
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
-                 root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c)
+                 root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2))
     assert d.mixed and d.p_played == 0.75 and d.other == LOCALIZE
     planner.observe(d, 0.0)
     assert planner.c_hat == pytest.approx((0.1 - 0.25 * 0.02) / (0.9 * 0.75))
@@ -226,3 +281,73 @@ def test_search_never_plays_an_illegal_action():
     assert roots.shape[1] == STATE_DIM
     d = planner.decide(roots)
     assert d.action == LOCALIZE and d.root_n[MOVE] == 0
+
+
+# --- the horizon and lambda's updates in the search -----------------------------------------------------
+def _wall_corridor(params):
+    """1 x 6 corridor heading right, LAND at col 4, goal behind it; exact motion."""
+    from w2l_mission.geo.grid import NO_DIRECTION, RIGHT
+
+    classes = np.zeros((1, 6), np.int8)
+    classes[0, 4] = LAND
+    direction = np.full(classes.shape, RIGHT, np.int8)
+    direction[0, 4:] = NO_DIRECTION
+    exact = ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0, reinvigoration=0.0)
+    return build_model(classes, direction, (0, 5), exact, params)
+
+
+@pytest.mark.parametrize("name", ["cc-pomcp", "pomcp"])
+def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name):
+    """The vehicle is one cell ahead of where it believes: whatever it does, its third move grounds it, so
+    every simulation's discounted cost is gamma^2 -- fixes in between change neither the discount nor the
+    horizon, and a depth of exactly 3 moves must still see that move (tree and rollout together)."""
+    params = replace(paper_params("cc-pomcp"), name=name, horizon="moves", gamma=0.8, depth=3, simulations=400,
+                     c_hat=1e9 if name == "pomcp" else 0.1)
+    model = _wall_corridor(params)
+    planner = OnlinePlanner(model.problem(), params)
+    state = initial_state((0, 0))
+    state[1] = 1  # true col 1, dead-reckoned col 0
+    seed_numba(7)
+    d = planner.decide(np.tile(state, (20, 1)))
+    assert d.root_n.sum() == 400 and d.root_n.min() > 0
+    np.testing.assert_allclose(d.root_qc, 0.8 ** 2)
+    # the paper's horizon in steps: the fixes the tree tries end the window before the grounding move, and
+    # both actions look far safer than they are
+    paper = replace(params, horizon="steps")
+    planner = OnlinePlanner(_wall_corridor(paper).problem(), paper)
+    seed_numba(7)
+    d = planner.decide(np.tile(state, (20, 1)))
+    assert (d.root_qc < 0.8 ** 2 / 2).all()
+
+
+def test_lambda_is_not_updated_where_the_root_has_no_choice():
+    # dead-reckoned at the goal: move is unavailable, localize is the only action; a budget of 0 that every
+    # simulation exceeds must not wind lambda up
+    params = replace(default_params("cc-pomcp"), simulations=200, c_hat=0.0, lambda_init=3.0)
+    model = _small_model(params)
+    planner = OnlinePlanner(model.problem(), params)
+    roots = np.tile(np.array([3, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
+    roots[:25, 0] = 2
+    seed_numba(1)
+    d = planner.decide(roots)
+    assert d.action == LOCALIZE and d.lam == 3.0
+    # with a choice and the same infeasible budget, lambda climbs to its bound
+    roots = _roots()
+    roots[:100, 0] = 3
+    d = planner.decide(roots)
+    assert d.lam > 3.0
+
+
+def test_the_horizon_spans_the_routes_longest_stretch_without_a_safe_fix():
+    from w2l_mission.problems.auv import build_auv_model
+    from w2l_mission.scenario import builtin_scenario
+
+    tunnel = builtin_scenario("tunnel")
+    model = build_auv_model(tunnel, default_params("cc-pomcp"))
+    # ENV-TUNNEL: two 6-cell lanes with a 2-cell gap, each within one cell of a lane, and one cell either side
+    assert model.min_depth == 1 + 6 + 2 + 6 + 1 + 1
+    planner = OnlinePlanner(model.problem(), default_params("cc-pomcp"))
+    assert planner.depth == model.min_depth
+    paper = OnlinePlanner(model.problem(), paper_params("cc-pomcp"))
+    assert paper.depth == 8  # the paper's horizon is its own
+    assert build_auv_model(builtin_scenario("training-nolanes"), default_params("cc-pomcp")).min_depth == 1

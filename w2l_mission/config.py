@@ -26,6 +26,8 @@ from pyproj.exceptions import CRSError
 from w2l_mission.errors import BYTES_PER_PARTICLE, BYTES_PER_SIMULATION, W2LError, check_fits_memory, input_error
 from w2l_mission.params import (
     ERROR_SPECS,
+    HORIZONS,
+    LAMBDA_STEPS,
     NAVIGATION_MODELS,
     PLANNERS,
     VELOCITY_REFERENCES,
@@ -33,7 +35,7 @@ from w2l_mission.params import (
     NavigationParams,
     PlannerParams,
     VehicleParams,
-    paper_params,
+    default_params,
 )
 
 # Defaults of the mission-level fields (metres unless the name says otherwise).
@@ -251,17 +253,19 @@ PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
     "r_move": ("(reward)", "float", {}),
     "particles": ("", "int", {"minimum": 1}),
     "alpha": ("(lambda step size)", "float", {"minimum": 0}),
+    "lambda_step": ("(lambda step schedule)", "choice", {"choices": LAMBDA_STEPS}),
     "gamma": ("(discount)", "float", {"minimum": 0, "maximum": 1, "min_open": True}),
     "kappa": ("(exploration constant)", "float", {"minimum": 0}),
-    "depth": ("(tree depth)", "int", {"minimum": 1}),
+    "depth": ("(horizon)", "int", {"minimum": 1}),
+    "horizon": ("(what depth counts)", "choice", {"choices": HORIZONS}),
     "simulations": ("(per decision)", "int", {"minimum": 1}),
     # POMCP's paper value is inf (no constraint); TOML writes it `inf`.
     "c_hat": ("(probability of failure; inf = none)", "float", {"minimum": 0, "maximum": 1, "allow_inf": True}),
     "nu": ("(root tolerance)", "float", {"minimum": 0}),
     "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
     "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
-    "fix_outside_no_surface": ("(false = paper, true = no planned fix in a no-surface zone)", "switch", {}),
-    "expected_cost_budget": ("(false = paper, true = charge c_hat with the expected cost)", "switch", {}),
+    "fix_outside_no_surface": ("(true = no planned fix in a no-surface zone, false = paper)", "switch", {}),
+    "expected_cost_budget": ("(true = charge c_hat with the expected cost, false = paper)", "switch", {}),
 }
 
 
@@ -332,7 +336,7 @@ def _planners(check: _Checker, table: Mapping[str, Any]) -> dict[str, PlannerPar
     common = {k: v for k, v in table.items() if k not in PLANNERS}
     result = {}
     for name in PLANNERS:
-        params = _apply(check, paper_params(name), common, PLANNER_RULES, "planner")
+        params = _apply(check, default_params(name), common, PLANNER_RULES, "planner")
         own = table.get(name, {})
         own = check.table(own, f"planner.{name}")
         params = _apply(check, params, own, PLANNER_RULES, f"planner.{name}")

@@ -10,6 +10,8 @@ from dataclasses import dataclass, fields, replace
 PLANNERS = ("cc-pomcp", "pomcp", "m1", "m2", "m3")
 ONLINE_PLANNERS = ("cc-pomcp", "pomcp")
 STATIC_PLANNERS = {"m1": 1, "m2": 2, "m3": 3}  # move k times, then localize
+LAMBDA_STEPS = ("harmonic", "constant")
+HORIZONS = ("moves", "steps")
 
 
 @dataclass(frozen=True)
@@ -67,50 +69,65 @@ class ModelParams:
 
 @dataclass(frozen=True)
 class PlannerParams:
+    """The planners' parameters; the defaults are the product's CC-POMCP, which bounds the probability that
+    the whole mission fails (docs/DESIGN.md §3). The paper's configuration is `paper_params`."""
+
     name: str = "cc-pomcp"
     r_goal: float = 100.0
     r_localize: float = -3.0
     r_fail: float = -100.0
     r_move: float = 0.0
     particles: int = 1000
-    alpha: float = 0.001              # lambda step size (alpha_n)
-    gamma: float = 0.9
-    kappa: float = 200.0              # UCB exploration constant
-    depth: int = 8
+    alpha: float = 1.0                # lambda step size: the harmonic schedule's scale, or the constant step
+    lambda_step: str = "harmonic"     # "harmonic" (sign steps alpha*lambda_max/(n+1)) or "constant" (the paper's)
+    gamma: float = 1.0                # undiscounted: the cost return is a probability of failure
+    kappa: float = 200.0              # UCB exploration constant, on the rewards' scale
+    depth: int = 8                    # horizon; at least the mission's longest stretch without a safe fix
+    horizon: str = "moves"            # what depth counts: "moves" (a fix does not advance it) or "steps" (paper)
     simulations: int = 2000
     c_hat: float = 0.10               # cost budget: probability of failure
-    nu: float = 1.0                   # root mixture tolerance
+    nu: float = 1.0                   # root mixture tolerance, in standard errors
     tau: float = 0.0                  # Slater margin for lambda_max; 0 = use c_hat
     lambda_init: float = 0.0
-    # Two departures from the paper (docs/THRESHOLD.md), off by default (0 = the paper's behaviour):
-    fix_outside_no_surface: int = 0   # 1 = localize is not an action where the dead-reckoned cell is NO_SURFACE
-    expected_cost_budget: int = 0     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
+    fix_outside_no_surface: int = 1   # 1 = no fix planned where the dead-reckoned position is in a no-surface zone
+    expected_cost_budget: int = 1     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
 
 
-# `cc-pomcp+` (docs/THRESHOLD.md): CC-POMCP whose constraint bounds the probability of failure over the whole
-# run, the quantity the study's cumulative collision percentage measures.
-IMPROVED_CC_POMCP_OVERRIDES = {
-    "gamma": 1.0,                  # undiscounted: the cost return is a probability and c_hat is not inflated
-    "depth": 16,                   # the horizon spans ENV-TUNNEL's 15 moves between safe fixes
-    "alpha": 1.0,                  # lambda reacts within one decision
-    "kappa": 500.0,                # exploration kept commensurate with Q_R - lambda Q_C once lambda is large
-    "fix_outside_no_surface": 1,   # no exploratory fixes in lanes that bias the tree's cost values
-    "expected_cost_budget": 1,     # the budget pays the belief's expected cost of every real step
+# The paper's CC-POMCP ("When to Localize?"): discounted, its constant lambda step, the budget charged with the
+# cost the vehicle paid; the study's `cc-pomcp-paper` row (docs/THRESHOLD.md says why it misses the threshold).
+PAPER_CC_POMCP_OVERRIDES = {
+    "alpha": 0.001,
+    "lambda_step": "constant",
+    "gamma": 0.9,
+    "horizon": "steps",
+    "fix_outside_no_surface": 0,
+    "expected_cost_budget": 0,
 }
 
 PAPER_PLANNER_PARAMS = {
-    "cc-pomcp": PlannerParams(),
-    "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, gamma=0.999,
-                           kappa=150.0, c_hat=float("inf")),
+    "cc-pomcp": PlannerParams(**PAPER_CC_POMCP_OVERRIDES),
+    "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, lambda_step="constant",
+                           gamma=0.999, kappa=150.0, horizon="steps", c_hat=float("inf"), fix_outside_no_surface=0,
+                           expected_cost_budget=0),
 }
+# The product has no POMCP of its own: the paper's is the unconstrained comparison.
+DEFAULT_PLANNER_PARAMS = {"cc-pomcp": PlannerParams(), "pomcp": PAPER_PLANNER_PARAMS["pomcp"]}
+
+
+def _params(table, planner: str) -> PlannerParams:
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    return replace(table.get(planner, table["cc-pomcp"]), name=planner)
+
+
+def default_params(planner: str) -> PlannerParams:
+    """The product's parameters for a planner; static planners share CC-POMCP's rewards."""
+    return _params(DEFAULT_PLANNER_PARAMS, planner)
 
 
 def paper_params(planner: str) -> PlannerParams:
     """The paper's parameters for an online planner; static planners share CC-POMCP's rewards."""
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
-    base = PAPER_PLANNER_PARAMS.get(planner, PAPER_PLANNER_PARAMS["cc-pomcp"])
-    return replace(base, name=planner)
+    return _params(PAPER_PLANNER_PARAMS, planner)
 
 
 def field_names(cls) -> tuple[str, ...]:

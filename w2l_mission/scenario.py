@@ -28,7 +28,7 @@ from w2l_mission.geo.grid import GridMap
 from w2l_mission.geo.layers import read_area_layer, read_path_layer
 from w2l_mission.geo.rasterize import build_grid, check_layer_coverage, check_memory, grid_spec
 from w2l_mission.geo.synthetic import synthetic_grid
-from w2l_mission.params import PLANNERS, ModelParams, NavigationParams, PlannerParams, VehicleParams, paper_params
+from w2l_mission.params import PLANNERS, ModelParams, NavigationParams, PlannerParams, VehicleParams, default_params
 
 BUILTIN_MISSIONS = {
     "training": "training.toml",
@@ -82,7 +82,7 @@ class Scenario:
 
 
 def _default_planners() -> Mapping[str, PlannerParams]:
-    return MappingProxyType({name: paper_params(name) for name in PLANNERS})
+    return MappingProxyType({name: default_params(name) for name in PLANNERS})
 
 
 def scenario_from_grid(name: str, grid: GridMap, start, goal, *, clearance_m: float = 0.0,

@@ -1,12 +1,12 @@
 """Named planner configurations for the study: a name -> (base planner, PlannerParams overrides, description).
 
-The study compares *configurations*, not bare planners, so that a variant (say `cc-pomcp+`, CC-POMCP with
-other parameters) is one entry in `CONFIGS` and nothing else changes: the runner, the seeds (derived from the
+The study compares *configurations*, not bare planners, so that a variant (say `cc-pomcp-paper`, CC-POMCP
+with the paper's parameters) is one entry in `CONFIGS` and nothing else changes: the runner, the seeds (derived from the
 configuration's name), the metrics, the figures and the replay command all follow from the entry.
 
-The five paper planners are entries with no overrides: they run with the mission's parameters for their
-base planner, which are the paper's unless the mission file sets others (docs/DESIGN.md §3), exactly what `w2l run`
-uses, so a study run can be replayed with `w2l run`.
+The planners themselves are entries with no overrides: they run with the mission's parameters for their base
+planner, which are the defaults (`params.default_params`) unless the mission file sets others (docs/DESIGN.md §3),
+exactly what `w2l run` uses, so a study run can be replayed with `w2l run`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from types import MappingProxyType
 
 from w2l_mission.errors import input_error
 from w2l_mission.outputs import to_json_value
-from w2l_mission.params import PLANNERS, PlannerParams, paper_params
+from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, PLANNERS, PlannerParams, default_params
 
 _PARAM_FIELDS = tuple(f.name for f in fields(PlannerParams) if f.name != "name")
 
@@ -37,7 +37,7 @@ class PlannerConfig:
         simulations for a quick study); checked, one-line W2LError on a bad value."""
         from w2l_mission.sim.run import resolve_params
 
-        params = base if base is not None else paper_params(self.planner)
+        params = base if base is not None else default_params(self.planner)
         changes = {**dict(self.overrides), **{k: v for k, v in study_overrides.items() if v is not None}}
         params = replace(params, name=self.planner, **changes)
         return resolve_params(self.planner, params, source=f"planner configuration {self.name!r}")
@@ -72,19 +72,18 @@ def register_config(name: str, planner: str, overrides: Mapping[str, object] | N
     return config
 
 
-# The paper's five planners (docs/DESIGN.md §3): the default study.
-register_config("cc-pomcp", "cc-pomcp", description="CC-POMCP, paper parameters (c_hat = 0.10)")
+# The study: the product's CC-POMCP, then the paper's five planners (docs/DESIGN.md §3).
+register_config("cc-pomcp", "cc-pomcp",
+                description="CC-POMCP bounding the whole mission's failure probability, c_hat = 0.10")
+register_config("cc-pomcp-paper", "cc-pomcp", PAPER_CC_POMCP_OVERRIDES,
+                description="CC-POMCP, the paper's parameters (discounted, c_hat = 0.10; docs/THRESHOLD.md)")
 register_config("pomcp", "pomcp", description="POMCP, paper parameters (no cost constraint)")
 register_config("m1", "m1", description="static: move 1, localize; repeat")
 register_config("m2", "m2", description="static: move 2, localize; repeat")
 register_config("m3", "m3", description="static: move 3, localize; repeat")
-# The improved CC-POMCP of docs/THRESHOLD.md; its overrides live beside the paper's parameters in params.py.
-from w2l_mission.params import IMPROVED_CC_POMCP_OVERRIDES  # noqa: E402
 
-register_config("cc-pomcp+", "cc-pomcp", IMPROVED_CC_POMCP_OVERRIDES,
-                description="CC-POMCP bounding the run's failure probability, c_hat = 0.10 (docs/THRESHOLD.md)")
-
-PAPER_CONFIGS = ("cc-pomcp", "pomcp", "m1", "m2", "m3")
+PAPER_CONFIGS = ("cc-pomcp-paper", "pomcp", "m1", "m2", "m3")
+STUDY_CONFIGS = ("cc-pomcp", *PAPER_CONFIGS)
 
 # `w2l plan` also offers the optimal fixed schedule (plan/optimal.py): no search and no run of its own, so it is
 # no study configuration (a study of it would be its Monte-Carlo), only a planner of the plan.
@@ -114,4 +113,4 @@ def scenario_params(scenario, name: str, source: str = "--planner", **overrides)
     return config, config.params(mission_params.get(config.planner), **overrides)
 
 
-__all__ = ["PlannerConfig", "CONFIGS", "PLAN_PLANNERS", "OPTIMAL_PLANNER", "PAPER_CONFIGS", "register_config", "get_config", "scenario_params"]
+__all__ = ["PlannerConfig", "CONFIGS", "PLAN_PLANNERS", "OPTIMAL_PLANNER", "PAPER_CONFIGS", "STUDY_CONFIGS", "register_config", "get_config", "scenario_params"]

@@ -21,7 +21,7 @@ import numpy as np
 
 from w2l_mission.errors import check_whole, input_error
 from w2l_mission.outputs import to_json_value
-from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, STATIC_PLANNERS, ModelParams, PlannerParams, paper_params
+from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, STATIC_PLANNERS, ModelParams, PlannerParams, default_params
 from w2l_mission.problems.auv.layout import ACTION_NAMES, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
 from w2l_mission.problems.auv.policies import StaticPlanner
 from w2l_mission.solver.interface import STATE_DTYPE
@@ -89,10 +89,10 @@ def default_max_steps(decision_points: int, model: ModelParams) -> int:
 
 
 def resolve_params(planner: str, params: PlannerParams | None, source: str = "planner") -> PlannerParams:
-    """The parameters a planner runs with: the given ones (renamed to the planner) or the paper's."""
+    """The parameters a planner runs with: the given ones (renamed to the planner) or the defaults."""
     if planner not in PLANNERS:
         raise input_error(source, "planner", f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
-    params = paper_params(planner) if params is None else replace(params, name=planner)
+    params = default_params(planner) if params is None else replace(params, name=planner)
     return check_planner_params(params, source)
 
 

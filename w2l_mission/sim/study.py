@@ -36,7 +36,7 @@ from w2l_mission.errors import OutputError, W2LError, check_whole, input_error
 from w2l_mission.outputs import OutputSet, to_json_value, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
-from w2l_mission.sim.configs import PAPER_CONFIGS, get_config, scenario_params
+from w2l_mission.sim.configs import STUDY_CONFIGS, get_config, scenario_params
 
 DEFAULT_ENVS = ("training", "training-nolanes", "tunnel", "stt")
 # The study is the paper's setting: its ENV-STT is the St. Thomas map in the paper's cell model, the bundled
@@ -47,7 +47,7 @@ STUDY_MISSIONS = {"stt": "stt-paper"}
 def study_mission(env: str) -> str:
     """The bundled mission an environment of the study runs on."""
     return STUDY_MISSIONS.get(env, env)
-DEFAULT_CONFIGS = PAPER_CONFIGS
+DEFAULT_CONFIGS = STUDY_CONFIGS
 DEFAULT_RUNS = 100
 RESULTS_NAME = "results.jsonl"
 MANIFEST_NAME = "study.json"
@@ -215,7 +215,7 @@ def warm_up(envs: Sequence[str] = ("training",)) -> float:
     process, so that the first real runs are not charged for it. Returns the seconds it took."""
     from dataclasses import replace
 
-    from w2l_mission.params import paper_params
+    from w2l_mission.params import default_params
     from w2l_mission.sim.run import run_scenario
 
     began = time.perf_counter()
@@ -225,7 +225,7 @@ def warm_up(envs: Sequence[str] = ("training",)) -> float:
     # Two steps of each kind of planner with tiny searches: the compiled code is shape-generic, so this
     # loads every specialization the study uses. Each run reseeds, so this does not touch later runs.
     for planner in ("cc-pomcp", "pomcp", "m1"):
-        params = replace(paper_params(planner), simulations=8, particles=8)
+        params = replace(default_params(planner), simulations=8, particles=8)
         run_scenario(_scenario(envs[0]), planner, seed=0, params=params, max_steps=2)
     return time.perf_counter() - began
 

@@ -64,5 +64,8 @@ class Problem:
     mi: np.ndarray
     mf: np.ndarray
     n_actions: int
-    r_min: float          # smallest and largest one-step reward, for lambda_max
+    r_min: float          # smallest and largest one-step reward, for lambda_max and the exploration's scale
     r_max: float
+    c_max: float = 1.0    # largest one-step cost (the smallest is 0): a failure probability costs 1
+    horizon_actions: int = -1   # bitmask of the actions that advance the search's horizon; -1 = all
+    min_depth: int = 0    # the shortest horizon (in horizon steps) that sees the problem's longest risky stretch

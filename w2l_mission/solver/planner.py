@@ -8,14 +8,18 @@ only, docs/DESIGN.md §3). Every parameter is checked here, in Python, before an
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from w2l_mission.errors import input_error
-from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, PlannerParams
+from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, PLANNERS, PlannerParams
 from w2l_mission.solver.interface import STATE_DTYPE, Problem
-from w2l_mission.solver.search import expected_immediate_cost, search, update_c_hat
+from w2l_mission.solver.search import (
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, expected_immediate_cost, search, steps_cap, update_c_hat,
+)
+
+LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
 
 
 def check_planner_params(params: PlannerParams, source: str = "planner") -> PlannerParams:
@@ -38,6 +42,10 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
         value = getattr(params, name)
         if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
             raise bad(name, f"must be a finite number >= 0, got {value!r}")
+    if params.lambda_step not in LAMBDA_SCHEDULES:
+        raise bad("lambda_step", f"unknown schedule {params.lambda_step!r}; choose one of {', '.join(LAMBDA_SCHEDULES)}")
+    if params.horizon not in HORIZONS:
+        raise bad("horizon", f"unknown horizon {params.horizon!r}; choose one of {', '.join(HORIZONS)}")
     for name in ("fix_outside_no_surface", "expected_cost_budget"):
         value = getattr(params, name)
         if not isinstance(value, (bool, int, np.integer)) or value not in (0, 1):
@@ -50,17 +58,23 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
 
 
 def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
-    """(R_max - R_min) / (tau (1 - gamma)), tau defaulting to c_hat (docs/DESIGN.md §3); inf where that divides by 0.
+    """The bound on lambda (docs/DESIGN.md §3): the range of a simulation's return over the Slater margin tau
+    (tau defaulting to c_hat), as in Lee et al. (2018)'s lambda* <= (V_R_max - V_R_min) / tau.
 
+    A simulation has at most `depth` horizon steps, discounted, and `steps_cap(depth)` others, each worth at most
+    (R_max - R_min): the range is (R_max - R_min) (sum_{k<depth} gamma^k + 2 depth + 1), finite for gamma = 1.
     With an infinite budget (POMCP's c_hat) lambda never needs to grow, so its bound is 0.
     """
     tau = params.tau if params.tau > 0 else params.c_hat
     if math.isinf(tau):
         return 0.0
-    denominator = tau * (1.0 - params.gamma)
-    if denominator <= 0:
+    if tau <= 0:
         return math.inf
-    return (r_max - r_min) / denominator
+    depth = int(params.depth)
+    gamma = float(params.gamma)
+    discounted = depth if gamma == 1.0 else (1.0 - gamma ** depth) / (1.0 - gamma)
+    other_steps = steps_cap(depth)
+    return (r_max - r_min) * (discounted + other_steps) / tau
 
 
 @dataclass
@@ -75,6 +89,7 @@ class Decision:
     root_n: np.ndarray = field(repr=False)
     root_qr: np.ndarray = field(repr=False)
     root_qc: np.ndarray = field(repr=False)
+    root_se: np.ndarray = field(repr=False)   # standard error of each action's Q_R - lambda Q_C
     expected_cost: float = math.nan   # C(b, action), computed only when the budget is charged with it
 
     @property
@@ -104,10 +119,23 @@ class OnlinePlanner:
         self.constrained = params.name == "cc-pomcp"
         self.lam = float(params.lambda_init) if self.constrained else 0.0
         self.c_hat = float(params.c_hat)
-        self.lam_max = lambda_max(params, problem.r_min, problem.r_max) if self.constrained else 0.0
+        # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md §3); the paper's
+        # horizon in steps is its depth as given.
+        self.depth = max(int(params.depth), int(problem.min_depth)) if params.horizon == "moves" else int(params.depth)
+        self.lam_max = (lambda_max(replace(params, depth=self.depth), problem.r_min, problem.r_max)
+                        if self.constrained else 0.0)
         self._n = np.zeros(problem.n_actions, np.int64)
         self._qr = np.zeros(problem.n_actions, np.float64)
         self._qc = np.zeros(problem.n_actions, np.float64)
+        self._se = np.zeros(problem.n_actions, np.float64)
+        every_action = (1 << problem.n_actions) - 1
+        self.horizon_mask = (int(problem.horizon_actions) if params.horizon == "moves" and problem.horizon_actions >= 0
+                             else every_action)
+        # Exploration on the scale of Q_R - lambda*Q_C: kappa is given for the rewards' range, and a step's
+        # scalarized reward spans (R_max - R_min) + lambda*C_max.
+        r_range = problem.r_max - problem.r_min
+        self.kappa_lambda = float(params.kappa) * problem.c_max / r_range if r_range > 0 else 0.0
+        self.schedule = LAMBDA_SCHEDULES[params.lambda_step]
 
     def decide(self, root_particles: np.ndarray) -> Decision:
         p, pr = self.params, self.problem
@@ -115,15 +143,16 @@ class OnlinePlanner:
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
         action, a_lo, a_hi, p_lo, lam, nodes = search(
-            pr.step, pr.rollout, pr.legal, pr.mi, pr.mf, particles, pr.n_actions, int(p.simulations),
-            int(p.depth), float(p.gamma), float(p.kappa), self.constrained, self.lam, self.lam_max,
-            float(p.alpha), self.c_hat, float(p.nu), self._n, self._qr, self._qc)
+            pr.step, pr.rollout, pr.legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
+            int(p.simulations), self.depth, float(p.gamma), float(p.kappa), self.kappa_lambda, self.constrained,
+            self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu), self._n, self._qr,
+            self._qc, self._se)
         self.lam = lam
         expected = math.nan
         if self.constrained and p.expected_cost_budget:
             expected = float(expected_immediate_cost(pr.step, pr.mi, pr.mf, particles, int(action)))
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                        self._n.copy(), self._qr.copy(), self._qc.copy(), expected)
+                        self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy(), expected)
 
     def observe(self, decision: Decision, cost: float) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).

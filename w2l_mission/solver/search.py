@@ -36,6 +36,7 @@ def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa):
 
     Unvisited legal actions come first (the lowest-numbered one), so a division by N(ha) = 0 never happens.
     Ties go to the lowest action number, which keeps the search deterministic given its random stream.
+    `kappa` is the exploration on the scale of Q_R - lam*Q_C (the search passes kappa + lam*kappa_lambda).
     """
     n_actions = n_ha.shape[0]
     for a in range(n_actions):
@@ -52,16 +53,20 @@ def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa):
 
 
 @njit(cache=True, nogil=True)
-def root_mixture(n_ha, q_r, q_c, legal_mask, lam, c_hat, nu):
+def root_mixture(n_ha, q_r, q_c, legal_mask, lam, c_hat, nu, std_err, cost_err):
     """CC-POMCP's greedy root policy without exploration: (a_lo, a_hi, p_lo).
 
-    A* = visited legal actions whose Q_R - lam*Q_C is within nu*(u(a) + u(a*)) of the best a*, with
-    u(a) = sqrt(ln(N(ha)+1)/(N(ha)+1)). a_lo / a_hi = the lowest- / highest-cost action of A* (ties: the
-    better Q_R - lam*Q_C, then the lower number). If Q_C(a_hi) <= c_hat the policy is a_hi (p_lo = 0); elif
-    Q_C(a_lo) >= c_hat it is a_lo (p_lo = 1: the constraint cannot be met, take the safest near-best
-    action); else a_lo with p_lo = (c_hat - Q_C(a_hi)) / (Q_C(a_lo) - Q_C(a_hi)), which makes the expected
-    cost exactly c_hat. In that branch Q_C(a_lo) < c_hat < Q_C(a_hi), so the denominator is never zero.
-    With no visited legal action, returns the lowest legal action with p_lo = 1.
+    A* = visited legal actions whose Q_R - lam*Q_C is within nu*(s(a) + s(a*)) of the best a*, with s(a) =
+    `std_err[a]`, the standard error of a's estimate of Q_R - lam*Q_C (`root_std_errs`): two actions are
+    near-best when their estimates cannot be told apart at nu standard errors, a tolerance on the scale of the
+    values whatever the rewards. a_lo / a_hi = the lowest- / highest-cost action of A*, where two costs within
+    nu*(e(a) + e(a')) of each other (e = `cost_err`, the standard errors of Q_C) count as equal and the better
+    Q_R decides, then the lower number: an action is not the safer one for a difference its estimate cannot
+    show (with a large lambda that noise would otherwise pick the action). If Q_C(a_hi) <= c_hat the policy is
+    a_hi (p_lo = 0); elif Q_C(a_lo) >= c_hat it is a_lo (p_lo = 1: the constraint cannot be met, take the
+    safest near-best action); else a_lo with p_lo = (c_hat - Q_C(a_hi)) / (Q_C(a_lo) - Q_C(a_hi)), which
+    makes the expected cost exactly c_hat. In that branch Q_C(a_lo) < c_hat < Q_C(a_hi), so the denominator
+    is never zero. With no visited legal action, returns the lowest legal action with p_lo = 1.
     """
     n_actions = n_ha.shape[0]
     best, best_value = -1, -np.inf
@@ -75,26 +80,45 @@ def root_mixture(n_ha, q_r, q_c, legal_mask, lam, c_hat, nu):
             if (legal_mask >> a) & 1:
                 return a, a, 1.0
         return 0, 0, 1.0
-    u_best = np.sqrt(np.log(n_ha[best] + 1.0) / (n_ha[best] + 1.0))
     a_lo, a_hi = best, best
     for a in range(n_actions):
-        if not ((legal_mask >> a) & 1) or n_ha[a] == 0:
+        if not ((legal_mask >> a) & 1) or n_ha[a] == 0 or a == best:
             continue
         value = q_r[a] - lam * q_c[a]
-        u_a = np.sqrt(np.log(n_ha[a] + 1.0) / (n_ha[a] + 1.0))
-        if value < best_value - nu * (u_a + u_best):
+        if value < best_value - nu * (std_err[a] + std_err[best]):
             continue
-        lo_value = q_r[a_lo] - lam * q_c[a_lo]
-        if q_c[a] < q_c[a_lo] or (q_c[a] == q_c[a_lo] and value > lo_value):
+        tie = nu * (cost_err[a] + cost_err[a_lo])
+        if q_c[a] < q_c[a_lo] - tie or (q_c[a] <= q_c[a_lo] + tie and q_r[a] > q_r[a_lo]):
             a_lo = a
-        hi_value = q_r[a_hi] - lam * q_c[a_hi]
-        if q_c[a] > q_c[a_hi] or (q_c[a] == q_c[a_hi] and value > hi_value):
+        tie = nu * (cost_err[a] + cost_err[a_hi])
+        if q_c[a] > q_c[a_hi] + tie or (q_c[a] >= q_c[a_hi] - tie and q_r[a] > q_r[a_hi]):
             a_hi = a
     if q_c[a_hi] <= c_hat:
         return a_lo, a_hi, 0.0
-    if q_c[a_lo] >= c_hat:
+    if q_c[a_lo] >= c_hat or q_c[a_lo] >= q_c[a_hi]:
         return a_lo, a_hi, 1.0
     return a_lo, a_hi, (c_hat - q_c[a_hi]) / (q_c[a_lo] - q_c[a_hi])
+
+
+@njit(cache=True, nogil=True)
+def root_std_errs(n_ha, q_r, q_c, s_rr, s_rc, s_cc, lam, out, out_cost):
+    """The standard errors of each root action's estimates of Q_R - lam*Q_C (`out`) and of Q_C (`out_cost`),
+    from the sums of G_R^2, G_R*G_C and G_C^2 of its returns: sqrt(var / N(ha)), 0 for an action seen fewer
+    than twice."""
+    for a in range(n_ha.shape[0]):
+        n = n_ha[a]
+        out[a] = 0.0
+        out_cost[a] = 0.0
+        if n < 2:
+            continue
+        mean = q_r[a] - lam * q_c[a]
+        second = (s_rr[a] - 2.0 * lam * s_rc[a] + lam * lam * s_cc[a]) / n
+        var = (second - mean * mean) * n / (n - 1.0)
+        if var > 0.0:
+            out[a] = np.sqrt(var / n)
+        var = (s_cc[a] / n - q_c[a] * q_c[a]) * n / (n - 1.0)
+        if var > 0.0:
+            out_cost[a] = np.sqrt(var / n)
 
 
 @njit(cache=True, nogil=True)
@@ -108,10 +132,28 @@ def draw_from_mixture(a_lo, a_hi, p_lo):
     return a_lo if np.random.random() < p_lo else a_hi
 
 
+LAMBDA_CONSTANT, LAMBDA_HARMONIC = 0, 1  # the lambda step schedules (PlannerParams.lambda_step)
+
+
 @njit(cache=True, nogil=True)
-def update_lambda(lam, q_c_played, c_hat, alpha, lam_max):
-    """lambda <- clip(lambda + alpha*(Q_C(root, a~) - c_hat), 0, lambda_max)."""
-    lam = lam + alpha * (q_c_played - c_hat)
+def update_lambda(lam, q_c_played, c_hat, alpha, lam_max, schedule, n):
+    """One step of lambda after the n-th simulation (n >= 1), clipped to [0, lambda_max].
+
+    LAMBDA_CONSTANT, the paper's: lambda + alpha*(Q_C(root, a~) - c_hat). LAMBDA_HARMONIC: lambda +
+    alpha*lambda_max/(n+1) * sign(Q_C(root, a~) - c_hat), the step of Lee et al. (2018)'s implementation, by the
+    sign with a size that shrinks with the simulations: sum a_n diverges (lambda can reach any value of its
+    range, from anywhere, within the search) and sum a_n^2 converges (Robbins-Monro), so lambda settles where
+    the greedy action's cost crosses the budget, whatever the scale of the rewards.
+    """
+    diff = q_c_played - c_hat
+    if schedule == LAMBDA_HARMONIC:
+        step = alpha * lam_max / (n + 1.0)
+        if diff > 0.0:
+            lam = lam + step
+        elif diff < 0.0:
+            lam = lam - step
+    else:
+        lam = lam + alpha * diff
     if lam < 0.0:
         return 0.0
     if lam > lam_max:
@@ -121,16 +163,22 @@ def update_lambda(lam, q_c_played, c_hat, alpha, lam_max):
 
 @njit(cache=True, nogil=True)
 def update_c_hat(c_hat, c_t, gamma, mixed, p_played, q_c_other):
-    """The budget after a real step with immediate cost c_t (docs/DESIGN.md §3).
+    """The budget after a real step with immediate cost c_t (docs/DESIGN.md §3), for the run that goes on.
 
-    Deterministic play: (c_hat - c_t)/gamma. From a mixture, where the played action had probability p and
-    the other action a' the cost value Q_C(root, a'): (c_hat - p*c_t - (1-p)*Q_C(a'))/(gamma*p) -- the
-    budget that makes p*Q_C(a) + (1-p)*Q_C(a') = c_hat, less the cost paid, discounted. Never below 0.
+    The constraint is on the expected cost of the rest: c_hat >= c_t + (1 - c_t) gamma c_hat', where a cost
+    is the probability of failing (a failure ends the run and spends nothing after it), so the surviving
+    branch gets c_hat' = (c_hat - c_t) / (gamma (1 - c_t)). From a mixture, where the played action had
+    probability p and the other action a' the cost value Q_C(root, a'): (c_hat - p c_t - (1-p) Q_C(a')) /
+    (gamma p (1 - c_t)), the budget that makes p (c_t + (1 - c_t) gamma c_hat') + (1-p) Q_C(a') = c_hat. The
+    paper's realized cost c_t is 0 for a run that goes on, which leaves its formula (c_hat - c_t)/gamma.
+    Never below 0; 0 once c_t = 1.
     """
+    if c_t >= 1.0:
+        return 0.0
     if mixed and p_played > 0.0:
-        value = (c_hat - p_played * c_t - (1.0 - p_played) * q_c_other) / (gamma * p_played)
+        value = (c_hat - p_played * c_t - (1.0 - p_played) * q_c_other) / (gamma * p_played * (1.0 - c_t))
     else:
-        value = (c_hat - c_t) / gamma
+        value = (c_hat - c_t) / (gamma * (1.0 - c_t))
     return value if value > 0.0 else 0.0
 
 
@@ -170,27 +218,43 @@ def expected_immediate_cost(step, mi, mf, particles, action):
 SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.float64, types.float64, types.int64))(
     STEP_T, ROLLOUT_T, LEGAL_T, MI_T, MF_T,
     types.float64[:, ::1],          # root particles, one state per row
-    types.int64,                    # number of actions
-    types.int64, types.int64,       # simulations, depth
-    types.float64, types.float64,   # gamma, kappa
+    types.int64, types.int64,       # number of actions, bitmask of the actions that advance the horizon
+    types.int64, types.int64,       # simulations, depth (horizon-advancing steps)
+    types.float64, types.float64, types.float64,  # gamma, kappa, kappa per unit of lambda
     types.boolean,                  # constrained (CC-POMCP) or not (POMCP)
-    types.float64, types.float64, types.float64,  # lambda, lambda_max, alpha
+    types.float64, types.float64, types.float64, types.int64,  # lambda, lambda_max, alpha, lambda schedule
     types.float64, types.float64,   # c_hat, nu
-    types.int64[::1], types.float64[::1], types.float64[::1],  # out: root N(ha), Q_R, Q_C
-)
+    types.int64[::1], types.float64[::1], types.float64[::1], types.float64[::1],  # out: root N(ha), Q_R, Q_C,
+)                                                                                  # std. error of Q_R - lam Q_C
+
+
+def steps_cap(depth: int) -> int:
+    """The most steps of one simulation's walk in the tree: `depth` horizon-advancing steps and as many others
+    again plus one (a fix before every move and at the end). Only a walk that repeats a step advancing nothing
+    reaches it; the default policy then completes the horizon."""
+    return 2 * int(depth) + 1
 
 
 @njit(SEARCH_SIG, cache=True, nogil=True)
-def search(step, rollout, legal, mi, mf, particles, n_actions, simulations, depth, gamma, kappa,
-           constrained, lam, lam_max, alpha, c_hat, nu, out_n, out_qr, out_qc):
+def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
+           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, out_n, out_qr, out_qc, out_se):
     """Plan one real step from the root belief `particles`.
 
     Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
     argmax Q_R (returned as a_lo = a_hi = action, p_lo = 1). CC-POMCP updates lambda after every simulation
-    with a~ drawn from the greedy root policy and plays the root mixture (a_lo, a_hi, p_lo).
+    with a~ drawn from the greedy root policy -- only where the root has a choice: with one legal action the
+    constraint cannot change what is played, and lambda would only wind up -- and plays the root mixture.
+
+    The horizon (docs/DESIGN.md §3): a simulation ends after `depth` steps of the actions in `horizon_mask`
+    (for the AUV a move: the horizon is a stretch of route), and the discount acts on those steps only. A step
+    outside the mask (a fix) does not bring the end of the look-ahead closer, so it cannot make the risk ahead
+    look smaller by pushing part of it beyond the horizon or further into the discounted future; a shorter
+    remaining window is never what makes an action look safer. The walk in the tree takes at most
+    `steps_cap(depth)` steps, the rollout then the rest of the horizon.
     """
     n_particles, state_dim = particles.shape
     max_nodes = simulations + 1
+    max_len = 2 * depth + 1   # steps_cap(depth)
     node_n = np.zeros(max_nodes, np.int64)
     node_legal = np.zeros(max_nodes, np.int64)
     n_ha = np.zeros((max_nodes, n_actions), np.int64)
@@ -200,17 +264,25 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, simulations, dept
     edge_obs = np.empty(max_nodes, np.int64)
     edge_child = np.empty(max_nodes, np.int64)
     edge_next = np.empty(max_nodes, np.int64)
-    path_node = np.empty(depth, np.int64)
-    path_action = np.empty(depth, np.int64)
-    path_r = np.empty(depth, np.float64)
-    path_c = np.empty(depth, np.float64)
+    path_node = np.empty(max_len, np.int64)
+    path_action = np.empty(max_len, np.int64)
+    path_r = np.empty(max_len, np.float64)
+    path_c = np.empty(max_len, np.float64)
+    path_g = np.empty(max_len, np.float64)   # the discount factor applied to what follows the step
+    s_rr = np.zeros(n_actions, np.float64)   # root sums of G_R^2, G_R*G_C, G_C^2 per action
+    s_rc = np.zeros(n_actions, np.float64)
+    s_cc = np.zeros(n_actions, np.float64)
+    no_se = np.zeros(n_actions, np.float64)
+    cost_err = np.zeros(n_actions, np.float64)
     state = np.empty(state_dim, STATE_DTYPE)
 
     n_nodes = 1
     n_edges = 0
     root_state = np.ascontiguousarray(particles[0])
     node_legal[0] = legal(root_state, mi, mf)
+    root_choice = (node_legal[0] & (node_legal[0] - 1)) != 0   # two or more legal actions
     use_lam = lam if constrained else 0.0
+    n_updates = 0
 
     for _ in range(simulations):
         k = np.random.randint(n_particles)
@@ -218,17 +290,27 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, simulations, dept
             state[i] = particles[k, i]
         node = 0
         length = 0
+        horizon = 0
         leaf_r = 0.0
         leaf_c = 0.0
-        while length < depth:
-            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], use_lam, kappa)
+        explore = kappa + use_lam * kappa_lambda
+        while length < max_len:
+            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], use_lam, explore)
             r, c, obs, terminal = step(state, a, mi, mf)
+            advances = (horizon_mask >> a) & 1
+            horizon += advances
             path_node[length] = node
             path_action[length] = a
             path_r[length] = r
             path_c[length] = c
+            path_g[length] = gamma if advances else 1.0
             length += 1
-            if terminal or length >= depth:
+            if terminal or horizon >= depth:
+                break
+            if length >= max_len:
+                # The walk's cap: the default policy completes the horizon, which a walk that repeats a
+                # step outside it must not end early (it would look safer for having looked less far).
+                leaf_r, leaf_c = rollout(state, depth - horizon, gamma, mi, mf)
                 break
             child = _find_child(edge_head, edge_obs, edge_child, edge_next, node, a, obs)
             if child < 0:
@@ -241,32 +323,38 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, simulations, dept
                 edge_next[n_edges] = edge_head[node, a]
                 edge_head[node, a] = n_edges
                 n_edges += 1
-                leaf_r, leaf_c = rollout(state, depth - length, gamma, mi, mf)
+                leaf_r, leaf_c = rollout(state, depth - horizon, gamma, mi, mf)
                 break
             node = child
         g_r = leaf_r
         g_c = leaf_c
         for i in range(length - 1, -1, -1):
-            g_r = path_r[i] + gamma * g_r
-            g_c = path_c[i] + gamma * g_c
+            g_r = path_r[i] + path_g[i] * g_r
+            g_c = path_c[i] + path_g[i] * g_c
             nd = path_node[i]
             a = path_action[i]
             node_n[nd] += 1
             n_ha[nd, a] += 1
             q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]
             q_c[nd, a] += (g_c - q_c[nd, a]) / n_ha[nd, a]
-        if constrained:
-            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], use_lam, c_hat, 0.0)
+        a = path_action[0]
+        s_rr[a] += g_r * g_r
+        s_rc[a] += g_r * g_c
+        s_cc[a] += g_c * g_c
+        if constrained and root_choice:
+            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], use_lam, c_hat, 0.0, no_se, no_se)
             a_tilde = draw_from_mixture(lo, hi, p)
-            use_lam = update_lambda(use_lam, q_c[0, a_tilde], c_hat, alpha, lam_max)
+            n_updates += 1
+            use_lam = update_lambda(use_lam, q_c[0, a_tilde], c_hat, alpha, lam_max, schedule, n_updates)
 
+    root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, use_lam, out_se, cost_err)
     for a in range(n_actions):
         out_n[a] = n_ha[0, a]
         out_qr[a] = q_r[0, a]
         out_qc[a] = q_c[0, a]
 
     if constrained:
-        lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], use_lam, c_hat, nu)
+        lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], use_lam, c_hat, nu, out_se, cost_err)
         action = draw_from_mixture(lo, hi, p)
         return action, lo, hi, p, use_lam, n_nodes
     best, best_value = -1, -np.inf

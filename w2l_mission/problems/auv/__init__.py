@@ -14,19 +14,54 @@ MODELS = ("metric", "paper-grid")
 
 def build_auv_model(scenario, params):
     """The compiled model of `scenario` for a planner with `params` (its rewards and planner switches)."""
+    from dataclasses import replace
+
     nav = getattr(scenario, "navigation", None)
     kind = nav.model if nav is not None else "paper-grid"
     if kind == "paper-grid":
         from w2l_mission.problems.auv.grid import build_model
 
-        return build_model(scenario.grid.classes, scenario.direction, scenario.goal, scenario.model, params,
-                           scenario.grid.cell_size, path=scenario.path)
-    from w2l_mission.geo.path import route_indices
-    from w2l_mission.problems.auv.metric import build_metric_model
+        auv = build_model(scenario.grid.classes, scenario.direction, scenario.goal, scenario.model, params,
+                          scenario.grid.cell_size, path=scenario.path)
+        leg_cells = 1.0
+    else:
+        from w2l_mission.geo.path import route_indices
+        from w2l_mission.problems.auv.metric import build_metric_model
 
-    indices = route_indices(scenario.grid, scenario.path, [])
-    return build_metric_model(classes=scenario.grid.classes, cell_size=float(scenario.grid.cell_size),
-                              route_cells=scenario.path[indices], path=scenario.path, nav=nav,
-                              vehicle=scenario.vehicle, planner=params,
-                              hazard_classes=getattr(scenario, "hazard", None),
-                              current=getattr(scenario, "current", None))
+        indices = route_indices(scenario.grid, scenario.path, [])
+        auv = build_metric_model(classes=scenario.grid.classes, cell_size=float(scenario.grid.cell_size),
+                                 route_cells=scenario.path[indices], path=scenario.path, nav=nav,
+                                 vehicle=scenario.vehicle, planner=params,
+                                 hazard_classes=getattr(scenario, "hazard", None),
+                                 current=getattr(scenario, "current", None))
+        leg_cells = nav.decision_spacing_m / float(scenario.grid.cell_size)
+    cells = auv.point_cells(range(auv.n_points))
+    return replace(auv, min_depth=unsafe_stretch(scenario.grid.classes, cells, leg_cells) + 1)
+
+
+def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
+    """The most consecutive decision points on the route where a fix is not safe: within one leg
+    (`leg_cells`, in cells) of a no-surface zone, where a vehicle that surfaces after a leg of drift may be in it.
+
+    The search's horizon must span such a stretch and the first safe fix after it, or the planner cannot see
+    that a fix before the stretch is what makes it safe (docs/DESIGN.md §3: the horizon in moves is at least
+    this plus one).
+    """
+    import numpy as np
+    from scipy.ndimage import binary_dilation
+
+    from w2l_mission.geo.grid import NO_SURFACE
+
+    zones = np.asarray(classes) == NO_SURFACE
+    if not zones.any():
+        return 0
+    reach = max(1, int(np.ceil(leg_cells)))
+    near = binary_dilation(zones, structure=np.ones((2 * reach + 1, 2 * reach + 1), bool))
+    h, w = near.shape
+    rows = np.clip(np.rint(point_cells[:, 0]).astype(int), 0, h - 1)
+    cols = np.clip(np.rint(point_cells[:, 1]).astype(int), 0, w - 1)
+    longest = run = 0
+    for unsafe in near[rows, cols]:
+        run = run + 1 if unsafe else 0
+        longest = max(longest, run)
+    return longest

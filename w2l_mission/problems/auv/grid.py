@@ -13,17 +13,18 @@ cell is checked in order: off the grid -> failed (left-map), LAND -> failed (gro
 (also the first cell of an overshoot: the vehicle is done once it is there). move is not available when the
 dead-reckoned cell is the goal (the vehicle believes it is there but has not arrived) or has no command.
 localize: the true cell NO_SURFACE -> failed (no-surface); else the fix (the true cell, plus GPS noise if set)
-becomes the dead-reckoned cell. A second localize straight after an exact fix (no move in between) is not
-available: it would observe the same cell again, so it buys nothing towards the goal or the failure
-probability and costs r_localize; a discounted, depth-limited search still likes it, because it pushes a
-risky stretch (a lane ahead) one step further beyond the horizon, and without this rule CC-POMCP at the
-paper's parameters surfaces on the spot for ever in front of a lane (found on ENV-TRAINING). With GPS noise a
-repeated fix does add information, so it stays available. With the planner parameter
-`fix_outside_no_surface` = 1 (off at the paper's parameters), localize is also unavailable where the
-dead-reckoned cell is NO_SURFACE: the vehicle knows where it believes it is, and a fix planned inside a lane
-is one no sane policy takes; without the rule the search's forced first try of every action at every node
-surfaces in the lane over and over on a lane crossing, and those exploratory failures, averaged into the
-cost values above them, make crossing look far riskier than it is (docs/THRESHOLD.md).
+becomes the dead-reckoned cell. A second fix straight after one is an action like any other: the search's
+horizon is counted in moves (`problem().horizon_actions`, docs/DESIGN.md §3), so a fix cannot push a risky
+stretch beyond it, and an exact second fix is plainly worth r_localize less than the first. The paper's
+configuration counts its horizon in steps (`horizon = "steps"`): there a fix does push the risk ahead out of the
+look-ahead, and without a rule CC-POMCP at the paper's parameters surfaces on the spot for ever in front of a
+lane (found on ENV-TRAINING), so under that horizon only a second exact fix straight after one is not an
+action (with GPS noise a repeated fix adds information, so it stays). With the planner
+parameter `fix_outside_no_surface` = 1 (the default; 0 in the paper's configuration), localize is unavailable
+where the dead-reckoned cell is NO_SURFACE: a no-surface zone is a prohibition on the vehicle's operator, who
+will not plan a surfacing where the vehicle believes it is inside one. (Without the rule the search also
+explores that fix at every new node of a lane crossing, and those exploratory failures, averaged into the cost
+values above them, make crossing look riskier than it is: docs/THRESHOLD.md.)
 Rewards: r_move per move, r_localize per localize, r_goal on arrival, r_fail on failure; cost 1 on entering
 failure.
 
@@ -45,7 +46,7 @@ from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS
 from w2l_mission.params import ModelParams, PlannerParams
 from w2l_mission.problems.auv.layout import (  # noqa: F401  (re-exported: the names of the grid model's state)
     ACTION_NAMES, ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NAMES, CAUSE_NO_SURFACE, CAUSE_NONE, DC, DR, FAILED,
-    FIXED, GOAL, LOCALIZE, MOVE, N_ACTIONS, STATUS, TC, TR,
+    FIXED, GOAL, HORIZON_ACTIONS, LOCALIZE, MOVE, N_ACTIONS, STATUS, TC, TR,
 )
 from w2l_mission.solver.interface import (
     LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STATE_DTYPE, STEP_SIG, Problem,
@@ -57,7 +58,8 @@ STATE_DIM = 6
 MI_H, MI_W, MI_GOAL_R, MI_GOAL_C = 0, 1, 2, 3
 MI_HEADER = 4
 # mf layout
-MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS = range(9)
+(MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS,
+ MF_NO_REPEAT_FIX) = range(10)
 MF_SIZE = 9
 STEPS_NB = np.ascontiguousarray(STEPS, dtype=np.int64)  # a small global array, frozen into the code
 
@@ -98,7 +100,7 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
     sigma_cells = model.gps_noise_m / cell_size if cell_size > 0 else 0.0
     mf = np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal, planner.r_move,
                    planner.r_localize, planner.r_fail, sigma_cells,
-                   float(planner.fix_outside_no_surface)], np.float64)
+                   float(planner.fix_outside_no_surface), float(planner.horizon == "steps")], np.float64)
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
                 planner.r_localize, planner.r_localize + planner.r_fail)
     start = (int(path[0, 0]), int(path[0, 1])) if path is not None else (gr, gc)
@@ -153,11 +155,11 @@ def move_available(state, mi):
 
 @njit(cache=True, nogil=True)
 def localize_available(state, mi, mf):
-    """Not straight after an exact fix (see the module docstring); always with GPS noise. With
-    `fix_outside_no_surface`, also not where the dead-reckoned cell is NO_SURFACE (see the module docstring)."""
-    if mf[MF_FIX_OUTSIDE_NS] > 0.0 and cell_class(mi, state[DR], state[DC]) == NO_SURFACE:
+    """With `fix_outside_no_surface`, not where the dead-reckoned cell is NO_SURFACE; under a horizon counted
+    in steps (the paper's configuration), not straight after an exact fix (module docstring)."""
+    if mf[MF_NO_REPEAT_FIX] > 0.0 and state[FIXED] == 1 and mf[MF_GPS_SIGMA] <= 0.0:
         return False
-    return state[FIXED] == 0 or mf[MF_GPS_SIGMA] > 0.0
+    return not (mf[MF_FIX_OUTSIDE_NS] > 0.0 and cell_class(mi, state[DR], state[DC]) == NO_SURFACE)
 
 
 @njit(cache=True, nogil=True)
@@ -308,6 +310,7 @@ class GridModel:
     reinvigoration: float
     path: np.ndarray = field(repr=False)   # (N, 2) the waypoint cells: the decision points
     kind: str = "paper-grid"
+    min_depth: int = 0   # the search's shortest horizon on this route (`build_auv_model`, docs/DESIGN.md §3)
     state_dim: int = STATE_DIM
     n_draws: int = 3
 
@@ -357,7 +360,8 @@ class GridModel:
 
     def problem(self) -> Problem:
         return Problem(step=auv_step, rollout=auv_rollout, legal=auv_legal, mi=self.mi, mf=self.mf,
-                       n_actions=N_ACTIONS, r_min=self.r_min, r_max=self.r_max)
+                       n_actions=N_ACTIONS, r_min=self.r_min, r_max=self.r_max, horizon_actions=HORIZON_ACTIONS,
+                       min_depth=self.min_depth)
 
     @property
     def sim_step(self):

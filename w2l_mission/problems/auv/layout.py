@@ -12,6 +12,8 @@ changing a value here, touch `grid.py` and `metric.py` (or clear `__pycache__`).
 MOVE, LOCALIZE = 0, 1
 N_ACTIONS = 2
 ACTION_NAMES = ("move", "localize")
+# The search's horizon is a stretch of route: only a move advances it (docs/DESIGN.md §3).
+HORIZON_ACTIONS = 1 << MOVE
 ACTIVE, GOAL, FAILED = 0, 1, 2
 # shared state slots: true position, dead-reckoned position, status, fixed (1 right after a fix)
 TR, TC, DR, DC, STATUS, FIXED = 0, 1, 2, 3, 4, 5

@@ -45,8 +45,8 @@ from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import LAND, NO_SURFACE
 from w2l_mission.params import NavigationParams, PlannerParams
 from w2l_mission.problems.auv.layout import (
-    ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, DC, DR, FAILED, FIXED, GOAL, LOCALIZE,
-    MOVE, N_ACTIONS, STATUS, TC, TR,
+    ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, DC, DR, FAILED, FIXED, GOAL,
+    HORIZON_ACTIONS, LOCALIZE, MOVE, N_ACTIONS, STATUS, TC, TR,
 )
 from w2l_mission.solver.interface import (
     LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STATE_DTYPE, STEP_SIG, Problem,
@@ -69,8 +69,8 @@ MI_HEADER = 10
 (MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_FIX_OUTSIDE_NS, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_RANDOM_WALK,
  MF_SPEED, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_SURFACE_TIME, MF_SURFACE_DRIFT_SIGMA,
  MF_GOAL_RADIUS, MF_FINE_CELL, MF_CELL, MF_CURRENT_VARIES, MF_CURRENT_E, MF_CURRENT_N, MF_INV_FINE,
- MF_INV_CELL, MF_INV_SPEED) = range(23)
-MF_HEADER = 23
+ MF_INV_CELL, MF_INV_SPEED, MF_NO_REPEAT_FIX) = range(24)
+MF_HEADER = 24
 # the collision raster's codes: clearance >= 0 (water), LAND_CODE, NO_SURFACE_BASE - clearance (no-surface)
 LAND_CODE = -1.0
 NO_SURFACE_BASE = -2.0
@@ -209,12 +209,11 @@ def move_available(state, mi):
 
 @njit(cache=True, nogil=True)
 def localize_available(state, mi, mf):
-    """Not straight after a fix: a second one on the spot learns only the GPS error again, while a
-    depth-limited search would use it to push a risky stretch beyond its horizon (see grid.py). With
-    `fix_outside_no_surface`, not where the dead-reckoned position is in a no-surface zone."""
-    if mf[MF_FIX_OUTSIDE_NS] > 0.0 and hazard_class(mi, mf, state[DR], state[DC]) == NO_SURFACE:
+    """With `fix_outside_no_surface`, not where the dead-reckoned position is in a no-surface zone; under a
+    horizon counted in steps (the paper's configuration), not straight after a fix (grid.py says why)."""
+    if mf[MF_NO_REPEAT_FIX] > 0.0 and state[FIXED] == 1.0:
         return False
-    return state[FIXED] == 0.0
+    return not (mf[MF_FIX_OUTSIDE_NS] > 0.0 and hazard_class(mi, mf, state[DR], state[DC]) == NO_SURFACE)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -566,6 +565,7 @@ class MetricModel:
     kind: str = "metric"
     state_dim: int = STATE_DIM
     n_draws: int = N_DRAWS
+    min_depth: int = 0   # the search's shortest horizon on this route (`build_auv_model`, docs/DESIGN.md §3)
 
     @property
     def n_stations(self) -> int:
@@ -605,7 +605,8 @@ class MetricModel:
 
     def problem(self) -> Problem:
         return Problem(step=metric_step, rollout=metric_rollout, legal=metric_legal, mi=self.mi, mf=self.mf,
-                       n_actions=N_ACTIONS, r_min=self.r_min, r_max=self.r_max)
+                       n_actions=N_ACTIONS, r_min=self.r_min, r_max=self.r_max, horizon_actions=HORIZON_ACTIONS,
+                       min_depth=self.min_depth)
 
     @property
     def sim_step(self):
@@ -754,6 +755,7 @@ def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np
     scalars[MF_R_GOAL], scalars[MF_R_MOVE] = planner.r_goal, planner.r_move
     scalars[MF_R_LOC], scalars[MF_R_FAIL] = planner.r_localize, planner.r_fail
     scalars[MF_FIX_OUTSIDE_NS] = float(planner.fix_outside_no_surface)
+    scalars[MF_NO_REPEAT_FIX] = float(planner.horizon == "steps")
     scalars[MF_SIGMA_ALONG], scalars[MF_SIGMA_CROSS] = sigma_along, sigma_cross
     scalars[MF_RANDOM_WALK] = nav.random_walk_m_per_sqrt_m
     scalars[MF_SPEED], scalars[MF_INV_SPEED] = speed, 1.0 / speed
