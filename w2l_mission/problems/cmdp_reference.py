@@ -263,7 +263,7 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
         planner = OnlinePlanner(problem, replace(params, c_hat=float(budget)), source="cmdp-reference")
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
-                            np.zeros(n), np.asarray(q_c, np.float64), expected_cost=c_t)
+                            np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n), expected_cost=c_t)
         planner.observe(decision, 0.0)
         return planner.c_hat
 
