@@ -5,7 +5,8 @@ Unknown keys are refused with the list of allowed ones: a misspelt `cel_size_m` 
 to a default. Every error names the mission file, the field (as a dotted TOML path), the bad value and what
 is allowed.
 
-A mission is either a real map (`[map] land = [...]`, `no_surface = [...]`, start and goal in lon/lat) or
+A mission is either a real map (`[map] land = [...]`, `no_surface = [...]`, a nautical chart `enc = [...]`,
+a bathymetry raster `depth = {...}`, start and goal in lon/lat) or
 one of the study's synthetic grids (`[map] ascii = "envs/x.txt"`, start and goal marked S and G in the
 file). Layer paths are relative to the mission file.
 """
@@ -16,6 +17,7 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, fields, replace
+from dataclasses import field as dataclass_field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
@@ -24,6 +26,7 @@ from pyproj import CRS
 from pyproj.exceptions import CRSError
 
 from w2l_mission.errors import BYTES_PER_PARTICLE, BYTES_PER_SIMULATION, W2LError, check_fits_memory, input_error
+from w2l_mission.geo.s57 import DEFAULT_CLASS_ROLES, ROLES, object_class_codes
 from w2l_mission.params import (
     ERROR_SPECS,
     NAVIGATION_MODELS,
@@ -48,7 +51,15 @@ DEFAULT_MAX_CELLS = 4_000_000
 
 TOP_KEYS = ("name", "start", "goal", "crs", "bounds", "margin_m", "cell_size_m", "clearance_m", "snap_max_m",
             "max_cells", "map", "vehicle", "model", "planner")
-MAP_KEYS = ("land", "no_surface", "path", "ascii")
+MAP_KEYS = ("land", "no_surface", "path", "ascii", "enc", "depth", "under_keel_clearance_m",
+            "point_hazard_radius_m", "enc_classes")
+CHART_KEYS = ("enc", "depth", "under_keel_clearance_m", "point_hazard_radius_m", "enc_classes")
+DEPTH_TABLE_KEYS = ("path", "positive")
+DEPTH_POSITIVE = ("down", "up")   # down: the values are depths; up: elevations (negative under the sea)
+# The water the vehicle keeps under it at transit depth, and the radius round a charted point hazard (a
+# wreck's or rock's charted position is good to some tens of metres on a large-scale chart).
+DEFAULT_UNDER_KEEL_CLEARANCE_M = 2.0
+DEFAULT_POINT_HAZARD_RADIUS_M = 50.0
 LAYER_TABLE_KEYS = ("path", "layer", "crs")
 PROBABILITY_TOLERANCE = 1e-6
 
@@ -72,6 +83,28 @@ class LayerRef:
     def where(self) -> str:
         """`map.land[1] in missions/x.toml`: the field, for messages."""
         return f"{self.field} in {self.mission}" if self.mission else self.field
+
+
+@dataclass(frozen=True)
+class ChartSources:
+    """The chart-based sources of a real map (docs/DESIGN.md §2.4): S-57 ENC cells and a bathymetry raster.
+
+    `class_roles` is the S-57 class -> role table (`geo.s57.DEFAULT_CLASS_ROLES` with the mission's
+    `enc_classes` over it); `depth_positive` says whether the raster holds depths ("down") or elevations
+    ("up"). A cell is a grounding hazard where the water is shallower than the vehicle's transit depth plus
+    `under_keel_clearance_m`.
+    """
+
+    enc: tuple[LayerRef, ...] = ()
+    depth: LayerRef | None = None
+    depth_positive: str = "down"
+    under_keel_clearance_m: float = DEFAULT_UNDER_KEEL_CLEARANCE_M
+    point_hazard_radius_m: float = DEFAULT_POINT_HAZARD_RADIUS_M
+    class_roles: Mapping[str, str] = dataclass_field(default_factory=lambda: DEFAULT_CLASS_ROLES)
+
+    @property
+    def given(self) -> bool:
+        return bool(self.enc) or self.depth is not None
 
 
 @dataclass(frozen=True)
@@ -103,6 +136,7 @@ class Mission:
     model: ModelParams
     planners: Mapping[str, PlannerParams]
     navigation: NavigationParams = NavigationParams()
+    chart: ChartSources = ChartSources()
 
     @property
     def synthetic(self) -> bool:
@@ -465,7 +499,7 @@ def mission_from_dict(data: Mapping[str, Any], *, source: Path | None = None,
 
 
 def _synthetic_mission(check, data, map_table, folder, common) -> Mission:
-    for key in ("land", "no_surface", "path"):
+    for key in ("land", "no_surface", "path", *CHART_KEYS):
         if key in map_table:
             raise check.error(f"map.{key}", "cannot be combined with map.ascii (the ASCII map holds all classes)")
     for key in ("start", "goal", "bounds", "margin_m", "crs", "snap_max_m"):
@@ -485,14 +519,16 @@ def _real_mission(check, data, map_table, folder, common) -> Mission:
             raise check.error(key, f"missing; give {key} = [lon, lat] in degrees")
     start = check.lonlat(data["start"], "start")
     goal = check.lonlat(data["goal"], "goal")
-    if "land" not in map_table and "no_surface" not in map_table:
-        raise check.error("map", "names no layer; give land = [\"coast.geojson\", ...] and/or no_surface = [...]")
+    if not {"land", "no_surface", "enc", "depth"} & set(map_table):
+        raise check.error("map", "names no layer; give land = [\"coast.geojson\", ...] and/or no_surface = [...], "
+                                 "a chart enc = [\"cell.000\"] or a bathymetry depth = {path = ..., positive = ...}")
     land = _layers(check, map_table.get("land", []), "map.land", folder)
     no_surface = _layers(check, map_table.get("no_surface", []), "map.no_surface", folder)
     for key, given in (("land", land), ("no_surface", no_surface)):
         if key in map_table and not given:
             raise check.error(f"map.{key}", "is an empty list; name at least one layer file, or remove the key")
     route = _layer(check, map_table["path"], "map.path", folder) if "path" in map_table else None
+    chart = _chart(check, map_table, folder)
 
     if "bounds" in data and "margin_m" in data:
         raise check.error("bounds", "give either bounds or margin_m, not both")
@@ -526,7 +562,61 @@ def _real_mission(check, data, map_table, folder, common) -> Mission:
                              minimum=0, min_open=True)
     snap_max = check.number(data.get("snap_max_m", DEFAULT_SNAP_MAX_M), "snap_max_m", "m", minimum=0)
     return Mission(start=start, goal=goal, land=land, no_surface=no_surface, path=route, ascii=None,
-                   bounds=bounds, margin_m=margin, crs=crs, cell_size_m=cell_size, snap_max_m=snap_max, **common)
+                   bounds=bounds, margin_m=margin, crs=crs, cell_size_m=cell_size, snap_max_m=snap_max,
+                   chart=chart, **common)
+
+
+def _chart(check: _Checker, map_table: Mapping[str, Any], folder: Path) -> ChartSources:
+    """`[map] enc`, `depth` and their settings (docs/DESIGN.md §2.4)."""
+    enc = _layers(check, map_table["enc"], "map.enc", folder) if "enc" in map_table else ()
+    if "enc" in map_table and not enc:
+        raise check.error("map.enc", "is an empty list; name at least one ENC cell (.000), or remove the key")
+    for ref in enc:
+        if ref.layer is not None or ref.crs is not None:
+            raise check.error(ref.field, "an ENC cell is read whole and is always WGS 84; give only its path")
+        if ref.path.suffix.lower() != ".000":
+            raise check.error(ref.field, f"{ref.path.name!r} is not an S-57 base cell; give the cell's .000 file "
+                                         "(its updates .001, .002, ... beside it are applied)")
+    depth, positive = None, "down"
+    if "depth" in map_table:
+        entry = map_table["depth"]
+        if not isinstance(entry, dict) or "positive" not in entry:
+            raise check.error("map.depth", "say whether the raster holds depths or elevations: depth = "
+                                           "{ path = \"bathymetry.tif\", positive = \"down\" } (depths, metres below "
+                                           "the surface) or positive = \"up\" (elevations, negative under the sea)")
+        check.keys(entry, DEPTH_TABLE_KEYS, "map.depth")
+        if "path" not in entry:
+            raise check.error("map.depth", "needs path = \"bathymetry.tif\" (a GeoTIFF, any CRS)")
+        if entry["positive"] not in DEPTH_POSITIVE:
+            raise check.error("map.depth.positive", f"must be \"down\" (depths) or \"up\" (elevations), got "
+                                                    f"{_show(entry['positive'])}")
+        positive = entry["positive"]
+        depth = LayerRef(path=(folder / check.string(entry["path"], "map.depth.path")).resolve(),
+                         field="map.depth", mission=display_path(check.source))
+    for key, needs in (("under_keel_clearance_m", "enc or map.depth"), ("point_hazard_radius_m", "enc"),
+                       ("enc_classes", "enc")):
+        if key in map_table and not (enc or (depth is not None and needs != "enc")):
+            raise check.error(f"map.{key}", f"applies to map.{needs}, which the mission does not give; remove it")
+    roles = dict(DEFAULT_CLASS_ROLES)
+    overrides = check.table(map_table.get("enc_classes", {}), "map.enc_classes")
+    known = object_class_codes()
+    for acronym, role in overrides.items():
+        field = f"map.enc_classes.{acronym}"
+        if acronym not in known:
+            close = difflib.get_close_matches(acronym.upper(), list(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise check.error(field, f"{acronym!r} is not an S-57 object class{hint}; give its six-letter acronym "
+                                     "as in the IHO S-57 object catalogue (e.g. RESARE, PILPNT)")
+        if role not in ROLES:
+            raise check.error(field, f"must be one of {', '.join(map(repr, ROLES))}, got {_show(role)}")
+        roles[acronym] = role
+    return ChartSources(
+        enc=enc, depth=depth, depth_positive=positive,
+        under_keel_clearance_m=check.number(map_table.get("under_keel_clearance_m", DEFAULT_UNDER_KEEL_CLEARANCE_M),
+                                            "map.under_keel_clearance_m", "m", minimum=0, maximum=100),
+        point_hazard_radius_m=check.number(map_table.get("point_hazard_radius_m", DEFAULT_POINT_HAZARD_RADIUS_M),
+                                           "map.point_hazard_radius_m", "m", minimum=0, maximum=10000),
+        class_roles=MappingProxyType(roles))
 
 
 def rules_cover_params() -> bool:

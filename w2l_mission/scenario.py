@@ -122,10 +122,20 @@ def _real(mission: Mission):
             check_layer_coverage(spec, layer)   # every layer given must show in the grid (fails closed)
             notes.extend(layer.notes)
             layers[role].extend(layer.geometries)
-    grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name)
+    chart = None
+    if mission.chart.given:
+        from w2l_mission.geo.chart import no_depth_note, read_chart
+
+        chart = read_chart(mission.chart, mission.vehicle.transit_depth_m, spec.crs, spec.box,
+                           display_path(mission.source))
+        layers["land"].extend(chart.land)
+        layers["no_surface"].extend(chart.no_surface)
+    grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name, chart=chart)
+    if chart is not None and (note := no_depth_note(grid, grid.hazards, chart)):
+        notes.append(note)
     hazard = None
     if mission.navigation.model == "metric":
-        hazard, note = _hazard_raster(mission, spec, layers)
+        hazard, note = _hazard_raster(mission, spec, layers, chart)
         if note:
             notes.append(note)
 
@@ -157,10 +167,11 @@ def _real(mission: Mission):
     return grid, start, goal, start_snap, goal_snap, route, tuple(notes), hazard
 
 
-def _hazard_raster(mission: Mission, spec, layers) -> tuple[np.ndarray, str]:
+def _hazard_raster(mission: Mission, spec, layers, chart=None) -> tuple[np.ndarray, str]:
     """The collision raster of the metric model: the same layers rasterized at `hazard_cell_m` or finer (a
     whole divisor of the cell size), so that the risk of a track does not grow with the planning cell; made
-    coarser, with a note, where it would exceed the mission's `max_cells`."""
+    coarser, with a note, where it would exceed the mission's `max_cells`. A chart's grounding hazards
+    (shallows, rocks and wrecks, cells without depth data) are collisions here as in the grid."""
     from affine import Affine
 
     from w2l_mission.geo.rasterize import GridSpec, rasterize_classes
@@ -176,7 +187,12 @@ def _hazard_raster(mission: Mission, spec, layers) -> tuple[np.ndarray, str]:
     t = spec.transform
     fine = GridSpec(transform=Affine(t.a / factor, 0.0, t.c, 0.0, t.e / factor, t.f), height=spec.height * factor,
                     width=spec.width * factor, crs=spec.crs, cell_size=spec.cell_size / factor)
-    return rasterize_classes(fine, layers["land"], layers["no_surface"]), note
+    classes = rasterize_classes(fine, layers["land"], layers["no_surface"])
+    if chart is not None:
+        from w2l_mission.geo.chart import apply_hazards, hazard_cells
+
+        apply_hazards(classes, hazard_cells(fine, chart))
+    return classes, note
 
 
 def read_current_raster(path: str, grid: GridMap, source: str) -> np.ndarray:

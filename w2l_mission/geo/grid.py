@@ -16,6 +16,12 @@ WATER = 0
 LAND = 1
 NO_SURFACE = 2
 CLASS_NAMES = {WATER: "water", LAND: "land", NO_SURFACE: "no-surface"}
+# What makes a LAND cell of a chart-based map a grounding hazard (`GridMap.hazards`; 0: land or none):
+# the models only need LAND, the picture and the summary tell them apart (docs/DESIGN.md §2.4).
+SHALLOW = 1         # water shallower than transit depth + under-keel clearance (chart depth area, bathymetry)
+POINT_HAZARD = 2    # a charted rock, wreck or obstruction, with its radius
+NO_DEPTH_DATA = 3   # the bathymetry has no data here: unknown depth, planned as a hazard
+HAZARD_NAMES = {SHALLOW: "shallow water", POINT_HAZARD: "rock / wreck / obstruction", NO_DEPTH_DATA: "no depth data"}
 
 # The four LLP commands, as (d_row, d_col): up (north), down (south), left (west), right (east).
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
@@ -28,7 +34,8 @@ class GridMap:
     """H x W cells of WATER, LAND or NO_SURFACE.
 
     `transform` maps (col, row) of a cell's upper-left corner to projected (x, y) in `crs`, as rasterio does.
-    `crs` is None for the study's synthetic grids, which have cells but no place on Earth; geographic
+    `hazards` (int8, same shape, or None) says which LAND cells are chart hazards (SHALLOW, POINT_HAZARD,
+    NO_DEPTH_DATA). `crs` is None for the study's synthetic grids, which have cells but no place on Earth; geographic
     conversions then raise.
     """
 
@@ -37,6 +44,7 @@ class GridMap:
     crs: CRS | None
     cell_size: float
     name: str = ""
+    hazards: np.ndarray | None = field(default=None, repr=False, compare=False)
     _to_lonlat: Transformer | None = field(default=None, init=False, repr=False, compare=False)
     _from_lonlat: Transformer | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -45,6 +53,8 @@ class GridMap:
         if classes.ndim != 2:
             raise ValueError("GridMap.classes must be a 2-D array")
         object.__setattr__(self, "classes", classes)
+        if self.hazards is not None and np.shape(self.hazards) != classes.shape:
+            raise ValueError("GridMap.hazards must have the shape of classes")
         if self.crs is not None:
             crs = CRS.from_user_input(self.crs)
             object.__setattr__(self, "crs", crs)

@@ -173,9 +173,16 @@ def check_layer_coverage(spec: GridSpec, layer) -> int:
     return cells
 
 
-def build_grid(spec: GridSpec, land, no_surface, name: str = "") -> GridMap:
-    return GridMap(classes=rasterize_classes(spec, land, no_surface), transform=spec.transform, crs=spec.crs,
-                   cell_size=spec.cell_size, name=name)
+def build_grid(spec: GridSpec, land, no_surface, name: str = "", chart=None) -> GridMap:
+    """The planning grid; with a `geo.chart.Chart`, its grounding hazards are LAND and named in `hazards`."""
+    classes = rasterize_classes(spec, land, no_surface)
+    hazards = None
+    if chart is not None:
+        from w2l_mission.geo.chart import apply_hazards, hazard_cells
+
+        hazards = apply_hazards(classes, hazard_cells(spec, chart))
+    return GridMap(classes=classes, transform=spec.transform, crs=spec.crs, cell_size=spec.cell_size, name=name,
+                   hazards=hazards)
 
 
 def _category_names_aux_xml() -> str:
