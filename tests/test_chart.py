@@ -195,13 +195,13 @@ def test_bathymetry_marks_the_shallow_cells_and_the_path_goes_round(tmp_path, po
     assert scenario.hazard is not None and (scenario.hazard == LAND).any()
 
 
-def test_the_sign_of_the_bathymetry_matters(tmp_path):
-    """Elevations read as depths put the whole sea above the surface: every cell blocks and no route exists
-    (the check that positive is stated is in the bad-input tests)."""
+def test_elevations_read_as_depths_are_one_line(tmp_path, capsys):
+    """Elevations read as depths put the whole sea above the surface: the line says the sign is wrong."""
     tif = write_bathymetry(tmp_path / "depth.tif", positive="up")
     code = main(["grid", str(mission(tmp_path, f'depth = {{ path = "{tif.name}", positive = "down" }}')),
                  "-o", str(tmp_path / "out")])
-    assert code == 2
+    line = one_error_line(capsys)
+    assert code == 2 and "map.depth" in line and "likely holds elevations" in line and 'positive = "up"' in line
 
 
 def test_a_bathymetry_no_data_cell_is_reported_and_planned_as_a_hazard(tmp_path, capsys):
@@ -323,3 +323,14 @@ def test_the_default_class_table_is_the_documented_one():
     rows = {line.split("|")[1].strip(" `"): line.split("|")[2].strip(" `") for line in design.splitlines()
             if line.startswith("| `") and line.count("|") >= 4 and line.split("|")[1].strip(" `").isupper()}
     assert rows == dict(DEFAULT_CLASS_ROLES)
+
+
+def test_the_bundled_chart_mission_grids_with_every_hazard_kind(tmp_path, capsys):
+    assert main(["grid", "stt-chart", "-o", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "of the land, chart hazards: shallow water" in out
+    grid = load_scenario(Path(__file__).resolve().parent.parent / "missions" / "stt-chart.toml").grid
+    assert (grid.hazards == SHALLOW).sum() > 100 and (grid.hazards == POINT_HAZARD).any()
+    assert (grid.classes == NO_SURFACE).any()          # the real anchorage, from the cell's ACHARE
+    assert grid.hazards[cell_at(grid, -64.9800, 18.3305)] == SHALLOW   # the made-up shoal
+    assert (tmp_path / "out" / "grid.png").stat().st_size > 0

@@ -36,6 +36,7 @@ BUILTIN_MISSIONS = {
     "tunnel": "tunnel.toml",
     "stt": "stt.toml",
     "stt-paper": "stt-paper.toml",
+    "stt-chart": "stt-chart.toml",
 }
 DATA_ENV = "W2L_DATA"          # a folder holding missions/ and maps/, overriding where they are looked for
 DATA_SHARE = Path("share") / "w2l-mission"   # where a (non-editable) install puts them: see data_root()

@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments
 from w2l_mission.config import display_path
-from w2l_mission.geo.grid import CLASS_NAMES, GridMap
+from w2l_mission.geo.grid import CLASS_NAMES, HAZARD_NAMES, GridMap
 from w2l_mission.outputs import OutputSet, write_text_atomic
 
 GRID_FILES = ("grid.tif", "grid.tif.aux.xml", "grid.qml", "grid.png", "path.geojson")
@@ -73,6 +73,12 @@ def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
     lines = [
         f"grid {scenario.name}: {grid.height} rows x {grid.width} cols = {total:,} cells ({where}; {extent})",
         "  " + ", ".join(f"{name} {counts[name]:,} ({100 * counts[name] / total:.1f} %)" for name in CLASS_NAMES.values()),
+    ]
+    if grid.hazards is not None:
+        # the chart's grounding hazards are counted in land above; say what they are
+        lines.append("  of the land, chart hazards: " + ", ".join(
+            f"{name} {int(np.count_nonzero(grid.hazards == kind)):,}" for kind, name in HAZARD_NAMES.items()))
+    lines += [
         f"path: {len(scenario.path)} cells, {scenario.path_length_m / 1000:.2f} km, "
         f"start {scenario.start} moved {scenario.start_snap_m:.0f} m to water, "
         f"goal {scenario.goal} moved {scenario.goal_snap_m:.0f} m",

@@ -187,6 +187,13 @@ def depth_masks(spec, chart: Chart) -> tuple[np.ndarray, np.ndarray]:
     depth = np.ma.filled(data.astype(np.float64), np.nan)
     if chart.sources.depth_positive == "up":
         depth = -depth
+    if np.isfinite(depth).any() and np.nanmax(depth) <= 0:
+        # a sea with no water anywhere: the sign is stated wrong (elevations read as depths, or the reverse)
+        stated, other = chart.sources.depth_positive, {"down": "up", "up": "down"}[chart.sources.depth_positive]
+        raise _depth_error(chart, f"read with positive = \"{stated}\" puts every cell of the mission at or above "
+                                  f"the surface (depths {np.nanmin(depth):g}..{np.nanmax(depth):g} m); the raster "
+                                  f"likely holds {'elevations' if stated == 'down' else 'depths'}: give positive = "
+                                  f"\"{other}\"")
     valid = np.isfinite(depth).astype(np.uint8)
     shallowest = np.full((spec.height, spec.width), np.nan)
     covered = np.full((spec.height, spec.width), 2, dtype=np.uint8)

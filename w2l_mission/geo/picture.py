@@ -22,13 +22,16 @@ from matplotlib.patches import Patch  # noqa: E402
 from matplotlib.ticker import FixedLocator, FuncFormatter  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
-from w2l_mission.geo.grid import CLASS_NAMES, LAND, NO_SURFACE, WATER, GridMap  # noqa: E402
+from w2l_mission.geo.grid import CLASS_NAMES, HAZARD_NAMES, LAND, NO_SURFACE, WATER, GridMap  # noqa: E402
 from w2l_mission.geo.rasterize import CLASS_COLOURS  # noqa: E402
 from w2l_mission.outputs import atomic_path  # noqa: E402
 
 PATH_COLOUR = "#1b2f5e"
 START_COLOUR = "#f2c12e"
 GOAL_COLOUR = "#2ca02c"
+# Chart hazards (blocking like land, told apart): shallow water a darker sea blue, as charts shade it;
+# rocks, wrecks and obstructions a strong magenta, as charts print dangers; unknown depth grey.
+HAZARD_COLOURS = {1: "#3f7fb0", 2: "#b0207a", 3: "#8c8c8c"}
 
 
 def cells_xy(grid: GridMap, cells) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +122,8 @@ def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given
     ax.set_aspect("equal")
     handles = [Patch(facecolor=colours[v], edgecolor="0.4", label=CLASS_NAMES[v]) for v in (WATER, LAND, NO_SURFACE)
                if v != NO_SURFACE or (grid.classes == NO_SURFACE).any()]
+    if grid.hazards is not None:
+        handles.extend(_draw_hazards(ax, grid))
     if path is not None and len(path):
         path = np.asarray(path)
         x, y = cells_xy(grid, path)
@@ -151,6 +156,18 @@ def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given
     if title:
         ax.set_title(title, fontsize=10)
     return ax
+
+
+def _draw_hazards(ax, grid: GridMap) -> list:
+    """The chart's grounding hazards over the classes, each kind in its colour; their legend entries."""
+    kinds = sorted(int(k) for k in np.unique(grid.hazards) if k in HAZARD_COLOURS)
+    if not kinds:
+        return []
+    codes = sorted(HAZARD_COLOURS)
+    masked = np.ma.masked_equal(grid.hazards, 0)
+    ax.imshow(masked, cmap=ListedColormap([HAZARD_COLOURS[k] for k in codes]), vmin=codes[0] - 0.5,
+              vmax=codes[-1] + 0.5, extent=grid_extent(grid), origin="upper", interpolation="nearest", zorder=1)
+    return [Patch(facecolor=HAZARD_COLOURS[k], edgecolor="0.4", label=f"{HAZARD_NAMES[k]} (blocks)") for k in kinds]
 
 
 def map_figure(grid: GridMap, width_in: float = 9.0):
