@@ -7,10 +7,11 @@ Runs `--seeds` seeds (0..N-1) of every configuration in every environment in par
 one row per (environment, configuration): physical failure rate, mean and std of the cumulative collision
 percentage (100 x the sum over a run of the belief's failed-particle fraction, docs/DESIGN.md §6), the share of runs
 over the 10 % threshold, mean localizations, mean steps, mean decision time (ms). A configuration is a name
-of `w2l_mission.sim.configs.CONFIGS` (when that registry exists), `cc-pomcp` / `pomcp` (paper parameters),
-or `LABEL[@BASE]:field=value,...`: the registry entry BASE (the paper's CC-POMCP when BASE is not one)
+of `w2l_mission.sim.configs.CONFIGS` (`cc-pomcp`, `cc-pomcp-paper`, `pomcp`, ...), or
+`LABEL[@BASE]:field=value,...`: the registry entry BASE (the product's CC-POMCP when BASE is not one)
 with PlannerParams overrides, shown as LABEL, e.g. `hi-sims:simulations=10000` or
-`plus-d20@cc-pomcp+:depth=20`. `--per-step ENV` instead prints where along the path the particle
+`paper-d16@cc-pomcp-paper:depth=16`. The columns `mix %` (decisions whose root policy mixed) and `lam max`
+(the median over runs of the largest lambda) show the constraint at work. `--per-step ENV` instead prints where along the path the particle
 failures accumulate (mean failed fraction per path index, and the budget and lambda the planner saw).
 """
 

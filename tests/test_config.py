@@ -12,7 +12,7 @@ from w2l_mission.config import (
     utm_crs,
 )
 from w2l_mission.errors import W2LError
-from w2l_mission.params import PLANNERS, paper_params
+from w2l_mission.params import PLANNERS, default_params, paper_params
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -45,10 +45,10 @@ def test_bundled_missions_load():
         assert mission.synthetic and mission.ascii.is_file() and mission.crs is None
 
 
-def test_defaults_are_the_paper_parameters():
+def test_defaults_are_the_products_planner_and_the_papers_pomcp():
     mission = mission_from_dict(real(), folder=Path("/tmp"))
     assert set(mission.planners) == set(PLANNERS)
-    assert mission.planners["cc-pomcp"] == paper_params("cc-pomcp")
+    assert mission.planners["cc-pomcp"] == default_params("cc-pomcp") != paper_params("cc-pomcp")
     assert mission.planners["pomcp"] == paper_params("pomcp")
     assert mission.max_cells == DEFAULT_MAX_CELLS and mission.margin_m > 0
     assert mission.crs == "EPSG:32620"

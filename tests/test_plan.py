@@ -193,13 +193,13 @@ def test_an_interrupted_plan_leaves_no_half_written_file(tmp_path, monkeypatch):
 
 
 def test_a_named_configuration_plans_with_its_own_parameters(tmp_path):
-    out = tmp_path / "plus"
-    assert main(["plan", "stt", "-o", str(out), "--planner", "cc-pomcp+", "--rerun", "none", *SMALL]) == 0
+    out = tmp_path / "paper"
+    assert main(["plan", "stt", "-o", str(out), "--planner", "cc-pomcp-paper", "--rerun", "none", *SMALL]) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["planner"]["name"] == "cc-pomcp+" and report["planner"]["base_planner"] == "cc-pomcp"
+    assert report["planner"]["name"] == "cc-pomcp-paper" and report["planner"]["base_planner"] == "cc-pomcp"
     params = report["planner"]["params"]
-    assert params["depth"] == 16 and params["gamma"] == 1.0 and params["simulations"] == 300
-    assert report["risk"]["policy"] == "cc-pomcp+"
+    assert params["horizon"] == "steps" and params["gamma"] == 0.9 and params["simulations"] == 300
+    assert report["risk"]["policy"] == "cc-pomcp-paper"
 
 
 def test_surfacing_points_are_at_depth_zero_and_transit_points_at_transit_depth(planned):

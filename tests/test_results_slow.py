@@ -29,6 +29,6 @@ def test_the_published_study_reproduces(tmp_path):
     spec = make_spec(configs=configs, runs=100, seed=0)
     run_study(spec, tmp_path / "study", progress=False, figures=False, log=lambda _: None)
     assert rows(tmp_path / "study" / "summary.csv") == published
-    # The paper's CC-POMCP misses the threshold in TUNNEL and STT; cc-pomcp+ holds it everywhere.
+    # The product's CC-POMCP bounds the whole mission: its mean cumulative collision is within the budget.
     for env in ("training", "training-nolanes", "tunnel", "stt"):
-        assert float(published[(env, "cc-pomcp+")]["collision_pct_mean"]) <= 10.0
+        assert float(published[(env, "cc-pomcp")]["collision_pct_mean"]) <= 10.0

@@ -182,6 +182,7 @@ def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
     params = fast("cc-pomcp", alpha=5.0, c_hat=0.0, tau=1e4)
     rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=0, max_steps=15)
     bound = lambda_max(params, -103.0, 100.0)
-    assert bound == pytest.approx(203.0 / (1e4 * 0.1))
+    discounted = (1 - params.gamma ** params.depth) / (1 - params.gamma)
+    assert bound == pytest.approx(203.0 * (discounted + 2 * params.depth + 1) / 1e4)
     assert all(0.0 <= lam <= bound for lam in rec.lam)
     assert max(rec.lam) == pytest.approx(bound)

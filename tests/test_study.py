@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from w2l_mission.params import paper_params
 from w2l_mission.cli import main
 from w2l_mission.errors import W2LError
 from w2l_mission.scenario import builtin_scenario
@@ -309,10 +310,13 @@ def test_dask_local_cluster_gives_the_same_runs(study, tmp_path):
 
 
 def test_paper_configurations_are_registered():
-    assert cfg.PAPER_CONFIGS == ("cc-pomcp", "pomcp", "m1", "m2", "m3")
-    for name in cfg.PAPER_CONFIGS:
+    assert cfg.PAPER_CONFIGS == ("cc-pomcp-paper", "pomcp", "m1", "m2", "m3")
+    assert cfg.STUDY_CONFIGS == ("cc-pomcp", *cfg.PAPER_CONFIGS)
+    for name in ("cc-pomcp", "pomcp", "m1", "m2", "m3"):
         config = cfg.CONFIGS[name]
         assert config.planner == name and not config.overrides and config.description
+    paper = cfg.CONFIGS["cc-pomcp-paper"]
+    assert paper.planner == "cc-pomcp" and paper.params() == paper_params("cc-pomcp")
     with pytest.raises(ValueError, match="unknown PlannerParams field"):
         cfg.register_config("bad", "cc-pomcp", {"budget": 0.1})
     with pytest.raises(ValueError, match="unknown base planner"):
@@ -420,8 +424,8 @@ def test_every_environment_at_paper_parameters(tmp_path):
     # About 10 s on 2 cores: every environment (St. Thomas's real map included) and planner, paper parameters.
     spec = make_spec(runs=3, seed=11)
     result = run_study(spec, tmp_path / "paper", progress=False, log=lambda _: None)
-    assert len(result.lines) == 4 * 5 * 3
+    assert len(result.lines) == 4 * 6 * 3
     assert {p.name for p in (tmp_path / "paper" / "figures").iterdir()} >= {"heatmap_stt.png", "heatmap_stt.pdf"}
     for m in result.metrics:
-        if m.config in ("cc-pomcp", "pomcp"):
+        if m.config in ("cc-pomcp-paper", "pomcp"):
             assert m.no_surface_rate == 0.0  # online planners never surface in a lane (the paper's finding)

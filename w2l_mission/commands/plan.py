@@ -27,9 +27,9 @@ def register(subparsers, help_text: str) -> None:
     add_mission_argument(parser)
     add_output_arguments(parser, "the plan's files")
     parser.add_argument("--planner", choices=list(PLAN_PLANNERS), default="cc-pomcp",
-                        help="planner or named configuration for the schedule (default cc-pomcp; cc-pomcp+ is the "
-                             "configuration of docs/THRESHOLD.md; optimal is the fewest fixes for the budget, "
-                             "docs/DESIGN.md §7.1)")
+                        help="planner or named configuration for the schedule (default cc-pomcp, the whole-mission "
+                             "bound; cc-pomcp-paper is the paper's configuration; optimal is the fewest fixes for "
+                             "the budget, docs/DESIGN.md §7.1)")
     parser.add_argument("--seed", default="0", help="seed of every random draw (default 0)")
     parser.add_argument("--runs", default="1000",
                         help="simulated executions for the Monte-Carlo risk estimate (default 1000); doubled "
