@@ -321,9 +321,9 @@ def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name):
 
 
 def test_lambda_is_not_updated_where_the_root_has_no_choice():
-    # dead-reckoned at the goal: move is unavailable, localize is the only action; a budget of 0 that every
-    # simulation exceeds must not wind lambda up
-    params = replace(default_params("cc-pomcp"), simulations=200, c_hat=0.0, lambda_init=3.0)
+    # dead-reckoned at the goal: move is unavailable, localize is the only action; a budget the only action
+    # meets with room to spare must not move lambda (nor would one it exceeds: the constraint cannot act)
+    params = replace(default_params("cc-pomcp"), simulations=200, c_hat=0.5, lambda_init=3.0)
     model = _small_model(params)
     planner = OnlinePlanner(model.problem(), params)
     roots = np.tile(np.array([3, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
@@ -331,7 +331,8 @@ def test_lambda_is_not_updated_where_the_root_has_no_choice():
     seed_numba(1)
     d = planner.decide(roots)
     assert d.action == LOCALIZE and d.lam == 3.0
-    # with a choice and the same infeasible budget, lambda climbs to its bound
+    # with a choice and a budget every action exceeds, lambda climbs
+    planner.c_hat = 0.0
     roots = _roots()
     roots[:100, 0] = 3
     d = planner.decide(roots)
