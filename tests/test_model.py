@@ -220,7 +220,7 @@ def test_localize_puts_every_particle_at_the_fix_and_no_surface_fraction():
     classes[2:5, 5:7] = NO_SURFACE
     m = model_on(classes, direction, goal=(3, 11))
     cells = np.array([[3, 5], [3, 6], [3, 7], [1, 1]], np.int64)
-    assert bel.fraction_in_class(cells, NO_SURFACE, m.mi) == 0.5
+    assert bel.surfacing_loss(cells, m.mi, m.mf) == 0.5
     bel.belief_localize(cells, 3, 8, 0.0, m.mi)
     assert np.all(cells == [3, 8])
 

@@ -16,6 +16,7 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, fields, replace
+from datetime import datetime, timezone
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
@@ -48,7 +49,12 @@ DEFAULT_MAX_CELLS = 4_000_000
 
 TOP_KEYS = ("name", "start", "goal", "crs", "bounds", "margin_m", "cell_size_m", "clearance_m", "snap_max_m",
             "max_cells", "map", "vehicle", "model", "planner")
-MAP_KEYS = ("land", "no_surface", "path", "ascii")
+MAP_KEYS = ("land", "no_surface", "path", "ascii", "traffic")
+TRAFFIC_KEYS = ("raster", "scale", "ais", "start", "end", "encounter_m", "vessel_speed_m_s")
+# The conversion density -> P(a surfacing fails), docs/DESIGN.md §2.4: a vessel passing within
+# `encounter_m` of the surfaced vehicle counts as a collision; vessels move at `vessel_speed_m_s` (10 kn).
+DEFAULT_ENCOUNTER_M = 25.0
+DEFAULT_VESSEL_SPEED_M_S = 5.0
 LAYER_TABLE_KEYS = ("path", "layer", "crs")
 PROBABILITY_TOLERANCE = 1e-6
 
@@ -72,6 +78,28 @@ class LayerRef:
     def where(self) -> str:
         """`map.land[1] in missions/x.toml`: the field, for messages."""
         return f"{self.field} in {self.mission}" if self.mission else self.field
+
+
+@dataclass(frozen=True)
+class TrafficRef:
+    """`[map.traffic]`: where the vessel density comes from and how it becomes a surfacing's risk.
+
+    Exactly one source: `raster` (a density raster, vessels per km2 after multiplying by `scale`) or `ais`
+    (AIS position files, CSV or NMEA, counted as vessel-hours over [`start`, `end`), UTC). Paths are absolute.
+    """
+
+    raster: Path | None = None
+    scale: float = 1.0
+    ais: tuple[Path, ...] = ()
+    start: datetime | None = None
+    end: datetime | None = None
+    encounter_m: float = DEFAULT_ENCOUNTER_M
+    vessel_speed_m_s: float = DEFAULT_VESSEL_SPEED_M_S
+    mission: str = ""   # the mission file as shown to the user
+
+    def where(self, key: str) -> str:
+        """`missions/x.toml: map.traffic.ais[0]`: the file and field, for messages."""
+        return f"{self.mission}: map.traffic.{key}" if self.mission else f"map.traffic.{key}"
 
 
 @dataclass(frozen=True)
@@ -103,6 +131,7 @@ class Mission:
     model: ModelParams
     planners: Mapping[str, PlannerParams]
     navigation: NavigationParams = NavigationParams()
+    traffic: TrafficRef | None = None
 
     @property
     def synthetic(self) -> bool:
@@ -465,9 +494,10 @@ def mission_from_dict(data: Mapping[str, Any], *, source: Path | None = None,
 
 
 def _synthetic_mission(check, data, map_table, folder, common) -> Mission:
-    for key in ("land", "no_surface", "path"):
+    for key in ("land", "no_surface", "path", "traffic"):
         if key in map_table:
-            raise check.error(f"map.{key}", "cannot be combined with map.ascii (the ASCII map holds all classes)")
+            raise check.error(f"map.{key}", "cannot be combined with map.ascii (the ASCII map holds all classes "
+                                            "and has no place on Earth)")
     for key in ("start", "goal", "bounds", "margin_m", "crs", "snap_max_m"):
         if key in data:
             raise check.error(key, "does not apply to an ASCII map: it has no place on Earth and marks its "
@@ -525,8 +555,72 @@ def _real_mission(check, data, map_table, folder, common) -> Mission:
     cell_size = check.number(data.get("cell_size_m", DEFAULT_CELL_SIZE_M), "cell_size_m", "m",
                              minimum=0, min_open=True)
     snap_max = check.number(data.get("snap_max_m", DEFAULT_SNAP_MAX_M), "snap_max_m", "m", minimum=0)
+    traffic = _traffic(check, map_table["traffic"], folder) if "traffic" in map_table else None
     return Mission(start=start, goal=goal, land=land, no_surface=no_surface, path=route, ascii=None,
-                   bounds=bounds, margin_m=margin, crs=crs, cell_size_m=cell_size, snap_max_m=snap_max, **common)
+                   bounds=bounds, margin_m=margin, crs=crs, cell_size_m=cell_size, snap_max_m=snap_max,
+                   traffic=traffic, **common)
+
+
+def _utc(check: _Checker, value: Any, field: str) -> datetime:
+    """An ISO 8601 time as an aware UTC datetime: a TOML datetime or a string; no offset means UTC (as the
+    AIS archives write their times)."""
+    if isinstance(value, str):
+        try:
+            value = datetime.fromisoformat(value.strip())
+        except ValueError:
+            raise check.error(field, f"{_show(value)} is not an ISO 8601 time; give e.g. "
+                                     "\"2024-03-01T00:00:00Z\" (UTC)") from None
+    if not isinstance(value, datetime):
+        raise check.error(field, f"must be an ISO 8601 time such as \"2024-03-01T00:00:00Z\", got {_show(value)}")
+    return value.replace(tzinfo=timezone.utc) if value.tzinfo is None else value.astimezone(timezone.utc)
+
+
+def _traffic(check: _Checker, value: Any, folder: Path) -> TrafficRef:
+    """`[map.traffic]`: one density source (a raster, or AIS files with their time window) and the
+    conversion's two figures (docs/DESIGN.md §2.4)."""
+    table = check.table(value, "map.traffic")
+    check.keys(table, TRAFFIC_KEYS, "map.traffic")
+    if ("raster" in table) == ("ais" in table):
+        raise check.error("map.traffic", "give one density source: raster = \"density.tif\" (vessels per km2) "
+                                         "or ais = [\"positions.csv\" | \"positions.nmea\"] with start and end")
+
+    def existing(entry: Any, field: str) -> Path:
+        path = (folder / check.string(entry, field)).resolve()
+        if not path.is_file():
+            raise check.error(field, f"{display_path(path)} does not exist; give the path relative to the mission file")
+        return path
+
+    changes: dict[str, Any] = {"mission": display_path(check.source) if check.source else ""}
+    if "raster" in table:
+        for key in ("start", "end"):
+            if key in table:
+                raise check.error(f"map.traffic.{key}", "applies to ais only (a raster is already a density); "
+                                                        "remove it")
+        changes["raster"] = existing(table["raster"], "map.traffic.raster")
+        changes["scale"] = check.number(table.get("scale", 1.0), "map.traffic.scale",
+                                        "(multiplies the raster into vessels per km2)", minimum=0, min_open=True)
+    else:
+        if "scale" in table:
+            raise check.error("map.traffic.scale", "applies to a raster only (AIS is counted in vessels per km2); "
+                                                   "remove it")
+        files = table["ais"] if isinstance(table["ais"], list) else [table["ais"]]
+        if not files:
+            raise check.error("map.traffic.ais", "is an empty list; name at least one AIS file")
+        changes["ais"] = tuple(existing(f, f"map.traffic.ais[{i}]") for i, f in enumerate(files))
+        for key in ("start", "end"):
+            if key not in table:
+                raise check.error(f"map.traffic.{key}", "missing; AIS positions are counted over a time window: "
+                                                        "give start and end, ISO 8601 UTC")
+            changes[key] = _utc(check, table[key], f"map.traffic.{key}")
+        if changes["end"] <= changes["start"]:
+            raise check.error("map.traffic.end", f"{changes['end'].isoformat()} is not after start "
+                                                 f"{changes['start'].isoformat()}; give end > start")
+    changes["encounter_m"] = check.number(table.get("encounter_m", DEFAULT_ENCOUNTER_M), "map.traffic.encounter_m",
+                                          "m", minimum=0, min_open=True, maximum=10000)
+    changes["vessel_speed_m_s"] = check.number(table.get("vessel_speed_m_s", DEFAULT_VESSEL_SPEED_M_S),
+                                               "map.traffic.vessel_speed_m_s", "m/s", minimum=0, min_open=True,
+                                               maximum=50)
+    return TrafficRef(**changes)
 
 
 def rules_cover_params() -> bool:

@@ -28,6 +28,7 @@ from w2l_mission.geo.grid import GridMap
 from w2l_mission.geo.layers import read_area_layer, read_path_layer
 from w2l_mission.geo.rasterize import build_grid, check_layer_coverage, check_memory, grid_spec
 from w2l_mission.geo.synthetic import synthetic_grid
+from w2l_mission.geo.traffic import TrafficLayer, traffic_layer
 from w2l_mission.params import PLANNERS, ModelParams, NavigationParams, PlannerParams, VehicleParams, paper_params
 
 BUILTIN_MISSIONS = {
@@ -67,6 +68,9 @@ class Scenario:
     # grid itself) and forecast current ((2, H, W) east, north m/s; None: the constant of `navigation`)
     hazard: np.ndarray | None = field(default=None, repr=False)
     current: np.ndarray | None = field(default=None, repr=False)
+    # `[map.traffic]` on the grid: vessel density and P(a surfacing fails) per cell (docs/DESIGN.md §2.4);
+    # None: no traffic layer, no graded risk
+    traffic: TrafficLayer | None = field(default=None, repr=False)
 
     @property
     def start(self) -> tuple[int, int]:
@@ -230,6 +234,10 @@ def build_scenario(mission: Mission) -> Scenario:
     current = None
     if mission.navigation.model == "metric" and mission.navigation.current_raster:
         current = read_current_raster(mission.navigation.current_raster, grid, display_path(mission.source))
+    traffic = None
+    if mission.traffic is not None:
+        exposure = mission.vehicle.gps_fix_hold_s + mission.vehicle.surface_time_s
+        traffic = traffic_layer(mission.traffic, grid, exposure)
     try:
         path = route if route is not None else geopath.astar_path(grid, start, goal,
                                                                   clearance_m=mission.clearance_m)
@@ -239,7 +247,7 @@ def build_scenario(mission: Mission) -> Scenario:
     return Scenario(name=mission.name, mission=mission, grid=grid, path=path, direction=direction,
                     start_snap_m=float(start_snap), goal_snap_m=float(goal_snap), vehicle=mission.vehicle,
                     model=mission.model, planners=mission.planners, notes=notes, navigation=mission.navigation,
-                    hazard=hazard, current=current)
+                    hazard=hazard, current=current, traffic=traffic)
 
 
 def load_scenario(mission_path: str | Path) -> Scenario:

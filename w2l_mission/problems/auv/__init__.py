@@ -15,12 +15,14 @@ MODELS = ("metric", "paper-grid")
 def build_auv_model(scenario, params):
     """The compiled model of `scenario` for a planner with `params` (its rewards and planner switches)."""
     nav = getattr(scenario, "navigation", None)
+    traffic = getattr(scenario, "traffic", None)
+    risk = traffic.risk if traffic is not None else None
     kind = nav.model if nav is not None else "paper-grid"
     if kind == "paper-grid":
         from w2l_mission.problems.auv.grid import build_model
 
         return build_model(scenario.grid.classes, scenario.direction, scenario.goal, scenario.model, params,
-                           scenario.grid.cell_size, path=scenario.path)
+                           scenario.grid.cell_size, path=scenario.path, surface_risk=risk)
     from w2l_mission.geo.path import route_indices
     from w2l_mission.problems.auv.metric import build_metric_model
 
@@ -29,4 +31,4 @@ def build_auv_model(scenario, params):
                               route_cells=scenario.path[indices], path=scenario.path, nav=nav,
                               vehicle=scenario.vehicle, planner=params,
                               hazard_classes=getattr(scenario, "hazard", None),
-                              current=getattr(scenario, "current", None))
+                              current=getattr(scenario, "current", None), surface_risk=risk)

@@ -12,7 +12,10 @@ true cell advances 1 cell (p_move_ok), 2 cells (p_overshoot) or none (p_undersho
 cell is checked in order: off the grid -> failed (left-map), LAND -> failed (grounding), the goal -> goal
 (also the first cell of an overshoot: the vehicle is done once it is there). move is not available when the
 dead-reckoned cell is the goal (the vehicle believes it is there but has not arrived) or has no command.
-localize: the true cell NO_SURFACE -> failed (no-surface); else the fix (the true cell, plus GPS noise if set)
+localize: fails with the surfacing's risk at the true cell (`surfacing_risk`): 1 in a NO_SURFACE cell (cause
+no-surface), the traffic's p elsewhere (cause traffic, docs/DESIGN.md §2.4), decided by the step's uniform
+draw `u` (a fix has no motion outcome, so the draw the study always made serves, and without traffic the
+draws are the same as before); else the fix (the true cell, plus GPS noise if set)
 becomes the dead-reckoned cell. A second localize straight after an exact fix (no move in between) is not
 available: it would observe the same cell again, so it buys nothing towards the goal or the failure
 probability and costs r_localize; a discounted, depth-limited search still likes it, because it pushes a
@@ -44,7 +47,8 @@ from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS
 from w2l_mission.params import ModelParams, PlannerParams
 from w2l_mission.problems.auv.layout import (  # noqa: F401  (re-exported: the names of the grid model's state)
-    ACTION_NAMES, ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NAMES, CAUSE_NO_SURFACE, CAUSE_NONE, DC, DR, FAILED,
+    ACTION_NAMES, ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NAMES, CAUSE_NO_SURFACE, CAUSE_NONE, CAUSE_TRAFFIC,
+    DC, DR, FAILED,
     FIXED, GOAL, LOCALIZE, MOVE, N_ACTIONS, STATUS, TC, TR,
 )
 from w2l_mission.solver.interface import (
@@ -56,18 +60,21 @@ STATE_DIM = 6
 # path), row-major
 MI_H, MI_W, MI_GOAL_R, MI_GOAL_C = 0, 1, 2, 3
 MI_HEADER = 4
-# mf layout
-MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS = range(9)
-MF_SIZE = 9
+# mf layout: scalars, then (with MF_TRAFFIC = 1) P(a surfacing fails by traffic) per cell (H*W, row-major)
+(MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS,
+ MF_TRAFFIC) = range(10)
+MF_SIZE = 10
 STEPS_NB = np.ascontiguousarray(STEPS, dtype=np.int64)  # a small global array, frozen into the code
 
 
 def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelParams,
-                planner: PlannerParams, cell_size: float = 1.0, path=None) -> "GridModel":
+                planner: PlannerParams, cell_size: float = 1.0, path=None, surface_risk=None) -> "GridModel":
     """Pack a grid, its direction field, the path and the parameters into the compiled model's arrays.
 
     Probabilities are checked here, in Python, because the compiled code trusts them. `path` (the (N, 2)
     waypoint cells) gives each path cell its waypoint index, what a fixed schedule counts by (docs/DESIGN.md §7).
+    `surface_risk` (H, W) is the traffic's P(a surfacing fails) per cell (docs/DESIGN.md §2.4); None or all 0:
+    no graded risk, the model and its draws exactly as without it.
     """
     classes = np.asarray(classes)
     direction = np.asarray(direction)
@@ -96,15 +103,30 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
     mi = np.concatenate([np.array([h, w, gr, gc], np.int64), classes.astype(np.int64).ravel(),
                          direction.astype(np.int64).ravel(), path_index.ravel()])
     sigma_cells = model.gps_noise_m / cell_size if cell_size > 0 else 0.0
-    mf = np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal, planner.r_move,
-                   planner.r_localize, planner.r_fail, sigma_cells,
-                   float(planner.fix_outside_no_surface)], np.float64)
+    traffic = traffic_array(surface_risk, (h, w))
+    mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal,
+                                   planner.r_move, planner.r_localize, planner.r_fail, sigma_cells,
+                                   float(planner.fix_outside_no_surface), float(traffic.size > 0)], np.float64),
+                         traffic])
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
                 planner.r_localize, planner.r_localize + planner.r_fail)
     start = (int(path[0, 0]), int(path[0, 1])) if path is not None else (gr, gc)
     return GridModel(mi=mi, mf=mf, shape=(h, w), goal=(gr, gc), start=start, r_min=min(outcomes),
                      r_max=max(outcomes), cell_size=float(cell_size), reinvigoration=float(model.reinvigoration),
                      path=np.zeros((0, 2), np.int64) if path is None else path)
+
+
+def traffic_array(surface_risk, shape) -> np.ndarray:
+    """The traffic's per-cell risk as the compiled arrays carry it: flat, checked to be probabilities; empty
+    where there is none (then no look-up and no draw is made for it)."""
+    if surface_risk is None:
+        return np.zeros(0)
+    risk = np.asarray(surface_risk, np.float64)
+    if risk.shape != tuple(shape):
+        raise ValueError(f"the surfacing risk is {risk.shape}, the grid {tuple(shape)}")
+    if not (np.isfinite(risk).all() and (risk >= 0).all() and (risk <= 1).all()):
+        raise ValueError("the surfacing risk must be probabilities in [0, 1]")
+    return risk.ravel().copy() if (risk > 0).any() else np.zeros(0)
 
 
 def initial_state(start) -> np.ndarray:
@@ -144,6 +166,17 @@ def path_position(mi, r, c):
 
 
 @njit(cache=True, nogil=True)
+def surfacing_risk(mi, mf, r, c):
+    """(P(a surfacing in cell (r, c) fails), its cause): 1 and no-surface in a NO_SURFACE cell, the traffic's p
+    and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read (docs/DESIGN.md §2.4)."""
+    if cell_class(mi, r, c) == NO_SURFACE:
+        return 1.0, CAUSE_NO_SURFACE
+    if mf[MF_TRAFFIC] == 0.0:
+        return 0.0, CAUSE_NONE
+    return mf[MF_SIZE + np.int64(r) * mi[MI_W] + np.int64(c)], CAUSE_TRAFFIC
+
+
+@njit(cache=True, nogil=True)
 def move_available(state, mi):
     """move needs a command: none when the dead-reckoned cell is the goal (or has no route to the path)."""
     if state[DR] == mi[MI_GOAL_R] and state[DC] == mi[MI_GOAL_C]:
@@ -164,7 +197,8 @@ def localize_available(state, mi, mf):
 def transition(state, action, u, z_row, z_col, mi, mf):
     """One step of the model, mutating `state`; deterministic given the draws.
 
-    `u` ~ U[0, 1) picks the motion outcome, `z_row`, `z_col` ~ N(0, 1) the GPS error of a fix (used only
+    `u` ~ U[0, 1) picks the motion outcome of a move and whether a fix fails (u >= 1 - p: u = 0, the nominal
+    draw, fails only where p = 1), `z_row`, `z_col` ~ N(0, 1) the GPS error of a fix (used only
     if the GPS noise is set). Returns (reward, cost, observation, terminal, cause); the observation of a
     localize is the fixed cell as row*W + col, a move observes nothing (-1). Calling it on a terminal state
     or with move unavailable is the caller's error; it then returns a zero step that changes nothing.
@@ -204,9 +238,10 @@ def transition(state, action, u, z_row, z_col, mi, mf):
         return reward, 0.0, np.int64(-1), False, CAUSE_NONE
     # localize
     reward = mf[MF_R_LOC]
-    if cell_class(mi, state[TR], state[TC]) == NO_SURFACE:
+    p, cause = surfacing_risk(mi, mf, state[TR], state[TC])
+    if p > 0.0 and u >= 1.0 - p:   # p > 0: a u of exactly 1 (erf's rounding) risks nothing
         state[STATUS] = FAILED
-        return reward + mf[MF_R_FAIL], 1.0, np.int64(-1), True, CAUSE_NO_SURFACE
+        return reward + mf[MF_R_FAIL], 1.0, np.int64(-1), True, cause
     fr, fc = np.int64(state[TR]), np.int64(state[TC])
     sigma = mf[MF_GPS_SIGMA]
     if sigma > 0.0:
@@ -437,10 +472,10 @@ class GridModel:
         return grid_belief.belief_move(belief, state[DR], state[DC], self.mi, self.mf, self.reinvigoration)
 
     def fix_risk(self, belief, state) -> float:
-        """The fraction of particles a surfacing now would lose."""
+        """The fraction of particles a surfacing now would lose: each counts its cell's surfacing risk."""
         from w2l_mission.problems.auv import grid_belief
 
-        return float(grid_belief.fraction_in_class(belief, NO_SURFACE, self.mi))
+        return float(grid_belief.surfacing_loss(belief, self.mi, self.mf))
 
     def belief_fix(self, belief, state) -> None:
         from w2l_mission.problems.auv import grid_belief
@@ -462,7 +497,7 @@ def _tie_caches() -> None:
     import w2l_mission.problems.auv.layout as layout_module
     from w2l_mission._cache import depends_on
 
-    depends_on((grid_module, layout_module), cell_class, cell_direction, path_position, move_available,
+    depends_on((grid_module, layout_module), cell_class, surfacing_risk, cell_direction, path_position, move_available,
                localize_available, transition, sampled_transition, true_step)
 
 

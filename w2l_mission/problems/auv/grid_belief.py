@@ -23,7 +23,7 @@ from numba import njit
 from w2l_mission.geo.grid import LAND
 from w2l_mission.problems.auv.grid import (
     ACTIVE, DC, DR, FAILED, FIXED, GOAL, MI_GOAL_C, MI_GOAL_R, MOVE, STATE_DIM, STATUS, STEPS_NB, TC, TR,
-    cell_class, transition,
+    cell_class, surfacing_risk, transition,
 )
 from w2l_mission.solver.interface import STATE_DTYPE
 
@@ -105,13 +105,14 @@ def belief_localize(cells, fix_row, fix_col, sigma_cells, mi):
 
 
 @njit(cache=True, nogil=True)
-def fraction_in_class(cells, cls, mi):
-    """The fraction of particles in cells of class `cls` (NO_SURFACE: the particles a surfacing would lose)."""
-    count = 0
+def surfacing_loss(cells, mi, mf):
+    """The expected fraction of particles a surfacing now would lose: the mean of their cells' surfacing risk
+    (1 in a no-surface zone, the traffic's p elsewhere). No draw: the belief's prediction is an expectation."""
+    total = 0.0
     for i in range(cells.shape[0]):
-        if cell_class(mi, cells[i, 0], cells[i, 1]) == cls:
-            count += 1
-    return count / cells.shape[0]
+        p, _cause = surfacing_risk(mi, mf, cells[i, 0], cells[i, 1])
+        total += p
+    return total / cells.shape[0]
 
 
 @njit(cache=True, nogil=True)
@@ -131,7 +132,7 @@ def _tie_caches() -> None:
     import w2l_mission.problems.auv.layout as layout_module
     from w2l_mission._cache import depends_on
 
-    depends_on((model_module, grid_module, layout_module), _reinvigorate, belief_move, belief_localize, fraction_in_class,
+    depends_on((model_module, grid_module, layout_module), _reinvigorate, belief_move, belief_localize, surfacing_loss,
                root_states)
 
 

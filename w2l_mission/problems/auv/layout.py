@@ -16,6 +16,7 @@ ACTIVE, GOAL, FAILED = 0, 1, 2
 # shared state slots: true position, dead-reckoned position, status, fixed (1 right after a fix)
 TR, TC, DR, DC, STATUS, FIXED = 0, 1, 2, 3, 4, 5
 # failure causes (also the compiled transitions' fifth return value)
-CAUSE_NONE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE = 0, 1, 2, 3
+# (traffic: a surfacing struck by a vessel, with the graded risk of `[map.traffic]`, docs/DESIGN.md §2.4)
+CAUSE_NONE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_TRAFFIC = 0, 1, 2, 3, 4
 CAUSE_NAMES = {CAUSE_NONE: None, CAUSE_GROUNDING: "grounding", CAUSE_LEFT_MAP: "left-map",
-               CAUSE_NO_SURFACE: "no-surface"}
+               CAUSE_NO_SURFACE: "no-surface", CAUSE_TRAFFIC: "traffic"}

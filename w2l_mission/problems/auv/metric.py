@@ -21,7 +21,10 @@ track fails the run (grounding / left-map), at the point of contact. Reaching th
 reckoning arrives at the goal when the true position is within `goal_radius_m` of it; otherwise move is not
 available and the vehicle must surface, as in the paper's model. The last station, the recovery point, is
 where the route last keeps `goal_radius_m` from land (`end_with_standoff`), not the goal cell on the beach.
-localize: surfacing where the true position is in a no-surface zone fails (no-surface). On the surface the
+localize: a surfacing fails with its risk at the true position (`surfacing_risk`): 1 in a no-surface zone
+(no-surface), the traffic's p of the planning cell elsewhere (traffic, docs/DESIGN.md §2.4), decided by a
+uniform draw made only where 0 < p < 1 (the true vehicle maps its otherwise unused random-walk normal to
+one), so that without traffic every stream is as before. On the surface the
 vehicle drifts with the current and the wind for the hold and the ascent/descent time (grounding there
 fails too); the fix at the end is the true position plus the GPS error; the dead-reckoned position is reset
 to it and the error rates are drawn anew (the "% of distance travelled" spec is the error accumulated since
@@ -44,8 +47,10 @@ from scipy.ndimage import distance_transform_edt
 from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import LAND, NO_SURFACE
 from w2l_mission.params import NavigationParams, PlannerParams
+from w2l_mission.problems.auv.grid import traffic_array
 from w2l_mission.problems.auv.layout import (
-    ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, DC, DR, FAILED, FIXED, GOAL, LOCALIZE,
+    ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, CAUSE_TRAFFIC, DC, DR, FAILED, FIXED, GOAL,
+    LOCALIZE,
     MOVE, N_ACTIONS, STATUS, TC, TR,
 )
 from w2l_mission.solver.interface import (
@@ -59,13 +64,15 @@ N_DRAWS = 8  # per step: random walk along, across; GPS row, col; error rates al
 CEP50_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))   # circular error probable of a 2-D N(0, s^2 I) is 1.1774 s
 
 # mi layout: the header alone (the rasters are in mf)
-MI_H, MI_W, MI_HF, MI_WF, MI_M, MI_OFF_STATIONS, MI_OFF_HAZARD, MI_OFF_CURRENT, MI_OFF_COARSE, MI_OFF_LEGS = range(10)
-MI_HEADER = 10
+(MI_H, MI_W, MI_HF, MI_WF, MI_M, MI_OFF_STATIONS, MI_OFF_HAZARD, MI_OFF_CURRENT, MI_OFF_COARSE, MI_OFF_LEGS,
+ MI_OFF_TRAFFIC) = range(11)
+MI_HEADER = 11
 # mf layout: scalars, then the stations (2M), the collision raster (HF*WF, see `hazard_codes`), the forecast
 # current (2*H*W; read only when it varies over the map) and the clearance per planning cell (H*W, the least
 # of its raster cells', coded as the raster is, no-surface where any of its raster cells is: small enough to
 # stay in cache, it answers most look-ups in open water), then per station k the leg from station k - 1 to it
-# (3M: length, unit vector), the move's common case precomputed
+# (3M: length, unit vector), the move's common case precomputed, then the traffic's P(a surfacing fails) per
+# planning cell (H*W; absent, MI_OFF_TRAFFIC = -1, without a traffic layer)
 (MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_FIX_OUTSIDE_NS, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_RANDOM_WALK,
  MF_SPEED, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_SURFACE_TIME, MF_SURFACE_DRIFT_SIGMA,
  MF_GOAL_RADIUS, MF_FINE_CELL, MF_CELL, MF_CURRENT_VARIES, MF_CURRENT_E, MF_CURRENT_N, MF_INV_FINE,
@@ -124,6 +131,38 @@ def surface_class(mi, mf, row_m, col_m):
         if i < mi[MI_H] and j < mi[MI_W] and mf[mi[MI_OFF_COARSE] + i * mi[MI_W] + j] > 0.0:
             return 0
     return hazard_class(mi, mf, row_m, col_m)
+
+
+@njit(cache=True, nogil=True)
+def surfacing_risk(mi, mf, row_m, col_m):
+    """(P(a surfacing at this point fails), its cause): 1 and no-surface in a no-surface zone, the traffic's p of
+    the planning cell and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read
+    (docs/DESIGN.md §2.4)."""
+    if surface_class(mi, mf, row_m, col_m) == NO_SURFACE:
+        return 1.0, CAUSE_NO_SURFACE
+    off = mi[MI_OFF_TRAFFIC]
+    if off < 0:
+        return 0.0, CAUSE_NONE
+    i = min(max(np.int64(row_m * mf[MF_INV_CELL]), 0), mi[MI_H] - 1)
+    j = min(max(np.int64(col_m * mf[MF_INV_CELL]), 0), mi[MI_W] - 1)
+    return mf[off + i * mi[MI_W] + j], CAUSE_TRAFFIC
+
+
+@njit(cache=True, nogil=True, inline="always")
+def traffic_draw(state, mi, mf):
+    """The uniform draw that decides a fix's traffic failure, from numba's stream only where 0 < p < 1 (0.0,
+    which decides nothing there, elsewhere: no traffic layer, no draw)."""
+    if mi[MI_OFF_TRAFFIC] < 0:
+        return 0.0
+    p, _cause = surfacing_risk(mi, mf, state[TR], state[TC])
+    return np.random.random() if 0.0 < p < 1.0 else 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def uniform_of_normal(z):
+    """A U[0, 1) value from a N(0, 1) one: 2 Phi(|z|) - 1 = erf(|z| / sqrt 2), 0 at the nominal z = 0 (so the
+    nominal vehicle survives every risk under 1)."""
+    return math.erf(abs(z) * 0.7071067811865476)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -267,12 +306,14 @@ def move(state, z_along, z_cross, mi, mf):
 
 
 @njit(cache=True, nogil=True)
-def localize(state, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_drift_c, mi, mf):
-    """The localize of the module docstring, each error drawn by its N(0, 1) argument."""
+def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_drift_c, mi, mf):
+    """The localize of the module docstring, each error drawn by its N(0, 1) argument; `u` ~ U[0, 1) decides
+    the surfacing's risk p (fails when u >= 1 - p: never at p = 0, always at p = 1)."""
     reward = mf[MF_R_LOC]
-    if surface_class(mi, mf, state[TR], state[TC]) == NO_SURFACE:
+    p, cause = surfacing_risk(mi, mf, state[TR], state[TC])
+    if p > 0.0 and u >= 1.0 - p:   # p > 0: a u of exactly 1 (erf's rounding) risks nothing
         state[STATUS] = FAILED
-        return reward + mf[MF_R_FAIL], 1.0, np.int64(-1), True, CAUSE_NO_SURFACE
+        return reward + mf[MF_R_FAIL], 1.0, np.int64(-1), True, cause
     # Afloat, the vehicle drifts with the surface current whatever its navigation measures.
     east, north = forecast_current(mi, mf, state[TR], state[TC])
     t = mf[MF_SURFACE_TIME]
@@ -299,7 +340,8 @@ def localize(state, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_d
 
 @njit(cache=True, nogil=True)
 def transition(state, action, draws, mi, mf):
-    """One step, mutating `state`; deterministic given `draws` (N_DRAWS standard normals, see N_DRAWS).
+    """One step, mutating `state`; deterministic given `draws` (N_DRAWS standard normals, see N_DRAWS; a fix
+    uses no random walk, so its traffic draw is the first of those, made uniform).
 
     Returns (reward, cost, observation, terminal, cause). A terminal state, or move where none is available,
     gives a zero step that changes nothing.
@@ -308,7 +350,8 @@ def transition(state, action, draws, mi, mf):
         return 0.0, 0.0, np.int64(-1), True, CAUSE_NONE
     if action == MOVE:
         return move(state, draws[0], draws[1], mi, mf)
-    return localize(state, draws[2], draws[3], draws[4], draws[5], draws[6], draws[7], mi, mf)
+    return localize(state, uniform_of_normal(draws[0]), draws[2], draws[3], draws[4], draws[5], draws[6], draws[7],
+                    mi, mf)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -321,8 +364,8 @@ def sampled_transition(state, action, mi, mf):
         if mf[MF_RANDOM_WALK] > 0.0:
             return move(state, standard_normal(), standard_normal(), mi, mf)
         return move(state, 0.0, 0.0, mi, mf)
-    return localize(state, standard_normal(), standard_normal(), standard_normal(), standard_normal(),
-                    standard_normal(), standard_normal(), mi, mf)
+    return localize(state, traffic_draw(state, mi, mf), standard_normal(), standard_normal(), standard_normal(),
+                    standard_normal(), standard_normal(), standard_normal(), mi, mf)
 
 
 @njit(STEP_SIG, cache=True, nogil=True)
@@ -440,16 +483,20 @@ def belief_move(particles, vehicle, mi, mf):
 
 @njit(cache=True, nogil=True)
 def fix_risk(particles, vehicle, mi, mf):
-    """The fraction of particles a surfacing now would lose (in a no-surface zone, or drifting ashore)."""
+    """The fraction of particles a surfacing now would lose (in a no-surface zone, struck by traffic, or
+    drifting ashore): each counts its surfacing risk p in expectation, not by a draw, plus (1 - p) times a
+    loss on the drift; the drift's normals are drawn as the step draws them."""
     n = particles.shape[0]
     state = np.empty(particles.shape[1], STATE_DTYPE)
-    lost = 0
+    lost = 0.0
     for k in range(n):
         state[:] = particles[k]
         state[DR], state[DC], state[TARGET], state[FIXED] = vehicle[DR], vehicle[DC], vehicle[TARGET], 0.0
-        r, c, o, terminal, cause = metric_sim_step(state, LOCALIZE, mi, mf)
-        if c > 0.0:
-            lost += 1
+        p, _cause = surfacing_risk(mi, mf, state[TR], state[TC])
+        # u = 0 fails only where p = 1, so `c` is the drift's loss (or 1 at p = 1)
+        r, c, o, terminal, cause = localize(state, 0.0, standard_normal(), standard_normal(), standard_normal(),
+                                            standard_normal(), standard_normal(), standard_normal(), mi, mf)
+        lost += p + (1.0 - p) * c
     return lost / n
 
 
@@ -479,7 +526,7 @@ def _tie_caches() -> None:
     import w2l_mission.ziggurat as ziggurat_module
     from w2l_mission._cache import depends_on
 
-    depends_on((grid_module, layout_module, ziggurat_module), hazard_code, code_class, code_clearance, hazard_class, surface_class, track_hazard, _trace, forecast_current, station,
+    depends_on((grid_module, layout_module, ziggurat_module), hazard_code, code_class, code_clearance, hazard_class, surface_class, surfacing_risk, traffic_draw, uniform_of_normal, track_hazard, _trace, forecast_current, station,
                move_available, localize_available, move, localize, transition, sampled_transition, _draw_prior, _share_vehicle,
                belief_move, fix_risk, belief_fix, initial_particles)
 
@@ -698,12 +745,14 @@ class MetricModel:
 
 def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np.ndarray, path: np.ndarray,
                        nav: NavigationParams, vehicle, planner: PlannerParams, hazard_classes: np.ndarray | None = None,
-                       current: np.ndarray | None = None, source: str = "vehicle.navigation") -> MetricModel:
+                       current: np.ndarray | None = None, surface_risk: np.ndarray | None = None,
+                       source: str = "vehicle.navigation") -> MetricModel:
     """Pack the map, the route and the vehicle into the compiled model's arrays.
 
     `route_cells` are the route's vertices as path cells (start, turns, goal); `hazard_classes` is the
     collision raster, a whole number of times finer than `classes` over the same extent (the planning grid
-    itself when None); `current` (2, H, W) east and north m/s on the planning grid, or the constant of `nav`.
+    itself when None); `current` (2, H, W) east and north m/s on the planning grid, or the constant of `nav`;
+    `surface_risk` (H, W) the traffic's P(a surfacing fails) per planning cell (docs/DESIGN.md §2.4).
     """
     classes = np.asarray(classes)
     h, w = classes.shape
@@ -741,7 +790,10 @@ def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np
     off_current = off_hazard + hf * wf
     off_coarse = off_current + 2 * h * w
     off_legs = off_coarse + h * w
-    mi = np.array([h, w, hf, wf, m, off_stations, off_hazard, off_current, off_coarse, off_legs], np.int64)
+    traffic = traffic_array(surface_risk, (h, w))
+    off_traffic = off_legs + 3 * m if traffic.size else -1
+    mi = np.array([h, w, hf, wf, m, off_stations, off_hazard, off_current, off_coarse, off_legs, off_traffic],
+                  np.int64)
     legs = np.zeros((m, 3))
     steps = np.diff(stations, axis=0)
     legs[1:, 0] = np.hypot(steps[:, 0], steps[:, 1])
@@ -769,7 +821,7 @@ def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np
     scalars[MF_CURRENT_VARIES] = 1.0 if varies else 0.0
     scalars[MF_CURRENT_E], scalars[MF_CURRENT_N] = float(current[0].flat[0]), float(current[1].flat[0])
     mf = np.concatenate([scalars, stations.ravel(), codes.ravel(), current[0].ravel(), current[1].ravel(),
-                         coarse.ravel(), legs.ravel()])
+                         coarse.ravel(), legs.ravel(), traffic])
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
                 planner.r_localize, planner.r_localize + planner.r_fail)
     return MetricModel(mi=mi, mf=mf, shape=(h, w), cell_size=float(cell_size), r_min=min(outcomes),
