@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments
 from w2l_mission.config import display_path
-from w2l_mission.geo.grid import CLASS_NAMES, GridMap
+from w2l_mission.geo.grid import CLASS_NAMES, WATER, GridMap
 from w2l_mission.outputs import OutputSet, write_text_atomic
 
 GRID_FILES = ("grid.tif", "grid.tif.aux.xml", "grid.qml", "grid.png", "path.geojson")
@@ -63,6 +63,17 @@ def path_geojson(grid: GridMap, path: np.ndarray, name: str, start_snap_m: float
     return collection
 
 
+def _traffic_summary(scenario) -> list[str]:
+    layer = getattr(scenario, "traffic", None)
+    if layer is None:
+        return []
+    water = scenario.grid.classes == WATER
+    density = layer.density[water] if water.any() else np.zeros(1)
+    risk = layer.risk[water] if water.any() else np.zeros(1)
+    return [f"traffic: {layer.source}; up to {density.max():.2f} vessels per km2, a surfacing's risk up to "
+            f"{100 * risk.max():.2f} % ({100 * np.mean(risk > 0):.1f} % of the water has traffic)"]
+
+
 def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
     grid = scenario.grid
     counts = grid.counts()
@@ -76,6 +87,7 @@ def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
         f"path: {len(scenario.path)} cells, {scenario.path_length_m / 1000:.2f} km, "
         f"start {scenario.start} moved {scenario.start_snap_m:.0f} m to water, "
         f"goal {scenario.goal} moved {scenario.goal_snap_m:.0f} m",
+        *_traffic_summary(scenario),
         f"wrote {display_path(outdir)}/grid.tif, grid.png, path.geojson in {elapsed_s:.2f} s",
     ]
     return lines
@@ -105,7 +117,7 @@ def run(args) -> int:
     # beside the previous run's picture and path).
     with outputs as folder:
         write_geotiff(grid, folder / "grid.tif")
-        save_map_png(grid, folder / "grid.png", scenario.path, title=title, **given)
+        save_map_png(grid, folder / "grid.png", scenario.path, title=title, traffic=scenario.traffic, **given)
         write_text_atomic(folder / "path.geojson", json.dumps(collection, indent=1) + "\n")
     outdir = outputs.target
     for line in summary_lines(scenario, time.perf_counter() - began, outdir):

@@ -1,4 +1,4 @@
-"""Pictures of the planning grid (docs/DESIGN.md §8): land, no-surface zones, path, start and goal.
+"""Pictures of the planning grid (docs/DESIGN.md §8): land, no-surface zones, traffic density, path, start and goal.
 
 `draw_map(ax, grid, ...)` draws on a caller's axes in the grid's own coordinates (projected metres, or the
 synthetic grid's cell units), so later figures (the plan with numbered surfacing points, the study's
@@ -105,9 +105,28 @@ def _scale_bar(ax, grid: GridMap) -> None:
     ax.add_artist(bar)
 
 
+def draw_traffic(ax, grid: GridMap, traffic) -> None:
+    """The traffic layer's density over the water (not over land or a no-surface zone, whose classes say more),
+    shaded with a colour bar in vessels per km2 that also reads as the surfacing risk (docs/DESIGN.md §2.4)."""
+    density = np.where((grid.classes == WATER) & (traffic.density > 0), traffic.density, np.nan)
+    if not np.isfinite(density).any():
+        return
+    top = float(np.nanmax(density))
+    # PuRd without its white end, which would not stand out from the water's blue
+    cmap = ListedColormap(plt.get_cmap("PuRd")(np.linspace(0.25, 1.0, 256)))
+    image = ax.imshow(density, cmap=cmap, vmin=0.0, vmax=top, alpha=0.85, extent=grid_extent(grid),
+                      origin="upper", interpolation="nearest", zorder=1)
+    bar = ax.figure.colorbar(image, ax=ax, shrink=0.6, pad=0.02)
+    risk = float(np.nanmax(np.where(np.isfinite(density), traffic.risk, np.nan)))
+    bar.set_label(f"traffic, vessels per km² (surfacing risk up to {100 * risk:.2f} %)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+
+
 def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given=None, goal_given=None,
-             title: str | None = None, legend: bool = True, scale_bar: bool = True, ticks: bool = True):
-    """Draw the grid's classes, the path and start/goal on `ax`; returns `ax`.
+             title: str | None = None, legend: bool = True, scale_bar: bool = True, ticks: bool = True,
+             traffic=None):
+    """Draw the grid's classes, the traffic density (a `geo.traffic.TrafficLayer`, if given), the path and
+    start/goal on `ax`; returns `ax`.
 
     `path` is an (N, 2) array of (row, col); `start`/`goal` default to the path's ends. `start_given` and
     `goal_given` are the mission's points before snapping to water, as (x, y) in the grid's CRS: drawn as
@@ -117,6 +136,8 @@ def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given
     ax.imshow(grid.classes, cmap=ListedColormap(colours), vmin=-0.5, vmax=2.5, extent=grid_extent(grid),
               origin="upper", interpolation="nearest", zorder=0)
     ax.set_aspect("equal")
+    if traffic is not None:
+        draw_traffic(ax, grid, traffic)
     handles = [Patch(facecolor=colours[v], edgecolor="0.4", label=CLASS_NAMES[v]) for v in (WATER, LAND, NO_SURFACE)
                if v != NO_SURFACE or (grid.classes == NO_SURFACE).any()]
     if path is not None and len(path):

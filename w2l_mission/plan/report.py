@@ -13,6 +13,7 @@ from pathlib import Path
 
 
 from w2l_mission import __version__
+from w2l_mission.geo.grid import LAND
 from w2l_mission.outputs import to_json_value, write_text_atomic
 from w2l_mission.params import NavigationParams
 from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
@@ -72,6 +73,7 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
         "comparison": [b.to_json() for b in result.baselines],
         "vehicle": asdict(scenario.vehicle),
         "navigation": asdict(getattr(scenario, "navigation", None) or NavigationParams(model="paper-grid")),
+        "traffic": _traffic_json(scenario),
         "model": asdict(scenario.model),
         "monte_carlo": {"runs": result.runs, "max_runs": result.max_runs, "confidence": 0.95,
                         "interval": "Clopper-Pearson",
@@ -81,6 +83,21 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
         "files": files,
         "versions": _versions(),
     })
+
+
+def _traffic_json(scenario) -> dict | None:
+    """The graded surfacing risk of `[map.traffic]` (docs/DESIGN.md §2.4): where it came from, the conversion's
+    figures and the risk along the map's water, or None without a traffic layer."""
+    layer = getattr(scenario, "traffic", None)
+    if layer is None:
+        return None
+    ref = scenario.mission.traffic
+    water = scenario.grid.classes != LAND
+    return {"source": layer.source, "encounter_m": ref.encounter_m, "vessel_speed_m_s": ref.vessel_speed_m_s,
+            "exposure_s": scenario.vehicle.gps_fix_hold_s + scenario.vehicle.surface_time_s,
+            "formula": "p = 1 - exp(-density * 2 * encounter_m * vessel_speed_m_s * exposure_s)",
+            "density_max_per_km2": float(layer.density[water].max()) if water.any() else 0.0,
+            "risk_max": float(layer.risk[water].max()) if water.any() else 0.0}
 
 
 def planned_monte_carlo(result: PlanResult) -> tuple[float, list[float]]:
@@ -144,8 +161,25 @@ def _duration(seconds: float) -> str:
     return f"{hours} h {minutes:02d} min" if hours else f"{minutes} min {sec:02d} s"
 
 
+def _causes_text(by_cause: dict) -> str:
+    """'grounding 3, left the map 0, surfaced in a no-surface zone 1[, struck by traffic 2]'."""
+    text = (f"grounding {by_cause['grounding']}, left the map {by_cause['left-map']}, "
+            f"surfaced in a no-surface zone {by_cause['no-surface']}")
+    return text + (f", struck by traffic {by_cause['traffic']}" if by_cause.get("traffic") else "")
+
+
+def _traffic_lines(report: dict) -> list[str]:
+    t = report.get("traffic")
+    if not t:
+        return []
+    return [f"Traffic ({t['source']}): up to {t['density_max_per_km2']:.2f} vessels per km2 on the water, a surfacing's "
+            f"risk up to {_pct(t['risk_max'])} ({t['formula']}; encounter {t['encounter_m']:g} m, vessels at "
+            f"{t['vessel_speed_m_s']:g} m/s, {t['exposure_s']:g} s at the surface).", ""]
+
+
 def report_markdown(report: dict) -> str:
     risk = report["risk"]
+    traffic = bool(report.get("traffic"))
     lo, hi = risk["p_fail_ci95"]
     lines = [
         f"# Surfacing plan: {report['mission']['name']}",
@@ -160,13 +194,13 @@ def report_markdown(report: dict) -> str:
         "",
         f"**Surfaces {len(report['schedule']['surface_points'])} times.** Predicted probability of failure "
         f"{_pct(risk['p_fail'])} (95 % interval {_pct(lo)} - {_pct(hi)}, {risk['runs']} simulated executions of "
-        f"this fixed schedule): grounding {risk['by_cause']['grounding']}, left the map {risk['by_cause']['left-map']}, "
-        f"surfaced in a no-surface zone {risk['by_cause']['no-surface']}. Expected fixes: "
+        f"this fixed schedule): {_causes_text(risk['by_cause'])}. Expected fixes: "
         f"{risk['planned_fixes_mean']:.2f} planned, plus {risk['arrival_fixes_mean']:.2f} where the vehicle "
         "believes it has arrived but has not.",
         "",
         f"**{report['reference']}.**",
         "",
+        *_traffic_lines(report),
         *_certification_lines(report),
         *([_predicted_line(report), ""] if report["predicted"] else []),
         "| # | waypoint | lat | lon | ETA | risk so far |",
@@ -180,15 +214,16 @@ def report_markdown(report: dict) -> str:
         "",
         "## Compared with other policies on the same map",
         "",
-        "| policy | P(failure) | 95 % interval | grounding | left map | no-surface | planned fixes | arrival fixes "
-        "| duration |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| policy | P(failure) | 95 % interval | grounding | left map | no-surface | " + ("traffic | " if traffic else "")
+        + "planned fixes | arrival fixes | duration |",
+        "|---|---|---|---|---|---|---|---|---|" + ("---|" if traffic else ""),
     ]
     for entry in [report["risk"], *report["comparison"]]:
         r = entry
         a, b = r["p_fail_ci95"]
         lines.append(f"| {entry['policy']} | {_pct(r['p_fail'])} | {_pct(a)} - {_pct(b)} | {r['by_cause']['grounding']} | "
-                     f"{r['by_cause']['left-map']} | {r['by_cause']['no-surface']} | {r['planned_fixes_mean']:.2f} | "
+                     f"{r['by_cause']['left-map']} | {r['by_cause']['no-surface']} | "
+                     + (f"{r['by_cause']['traffic']} | " if traffic else "") + f"{r['planned_fixes_mean']:.2f} | "
                      f"{r['arrival_fixes_mean']:.2f} | {_duration(entry['duration_s'])} |")
     nominal = report["planner"]["nominal_run"]
     lines += [
@@ -300,7 +335,7 @@ def save_plan_png(result: PlanResult, route_cells, destination: Path, dpi: int =
         title = (f"{scenario.name}: {result.label} surfaces {len(result.schedule)} times, "
                  f"P(failure) {100 * risk.p_fail:.1f} % (95 % CI {100 * risk.p_fail_ci95[0]:.1f}-"
                  f"{100 * risk.p_fail_ci95[1]:.1f} %)")
-        draw_map(ax, grid, scenario.path, title=title)
+        draw_map(ax, grid, scenario.path, title=title, traffic=getattr(scenario, "traffic", None))
         rx, ry = cells_xy(grid, route_cells)
         ax.plot(rx, ry, "o", color="white", mec="#1f3b73", ms=3.5, zorder=4)
         if result.schedule:

@@ -401,7 +401,7 @@ def _log_run(rec, grid: GridMap, run: _Run, geographic: bool, threshold_pct: flo
                 f"step {t}: every belief particle failed; belief reset to the dead-reckoned cell",
                 level=rr.TextLogLevel.WARN))
         elif run.failed_fraction[t] > 0:
-            what = "would surface in a no-surface zone" if run.actions[t] == "localize" else "failed"
+            what = "would fail in this surfacing" if run.actions[t] == "localize" else "failed"
             rec.log("events", rr.TextLog(
                 f"step {t}: {100 * run.failed_fraction[t]:.1f} % of the belief's particles {what}",
                 level=rr.TextLogLevel.WARN))
