@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments
 from w2l_mission.config import display_path
-from w2l_mission.geo.grid import CLASS_NAMES, WATER, GridMap
+from w2l_mission.geo.grid import CLASS_NAMES, GridMap
 from w2l_mission.outputs import OutputSet, write_text_atomic
 
 GRID_FILES = ("grid.tif", "grid.tif.aux.xml", "grid.qml", "grid.png", "path.geojson")
@@ -67,11 +67,9 @@ def _traffic_summary(scenario) -> list[str]:
     layer = getattr(scenario, "traffic", None)
     if layer is None:
         return []
-    water = scenario.grid.classes == WATER
-    density = layer.density[water] if water.any() else np.zeros(1)
-    risk = layer.risk[water] if water.any() else np.zeros(1)
-    return [f"traffic: {layer.source}; up to {density.max():.2f} vessels per km2, a surfacing's risk up to "
-            f"{100 * risk.max():.2f} % ({100 * np.mean(risk > 0):.1f} % of the water has traffic)"]
+    density, risk, share = layer.on_water(scenario.grid.classes)
+    return [f"traffic: {layer.source}; up to {density:.2f} vessels per km2, a surfacing's risk up to "
+            f"{100 * risk:.2f} % ({100 * share:.1f} % of the water has traffic)"]
 
 
 def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:

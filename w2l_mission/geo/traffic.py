@@ -72,6 +72,17 @@ class TrafficLayer:
     risk: np.ndarray
     source: str          # what it was computed from, for the report and the picture
 
+    def on_water(self, classes) -> tuple[float, float, float]:
+        """(the largest density, the largest risk, the share of the water with traffic) over the WATER cells: a
+        no-surface zone's risk is 1 whatever ships anchor there, so its traffic says nothing."""
+        from w2l_mission.geo.grid import WATER
+
+        water = np.asarray(classes) == WATER
+        if not water.any():
+            return 0.0, 0.0, 0.0
+        return (float(self.density[water].max()), float(self.risk[water].max()),
+                float(np.mean(self.risk[water] > 0)))
+
 
 def _fail(where: str, message: str) -> W2LError:
     return input_error(None, where, message)

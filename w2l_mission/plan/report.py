@@ -13,7 +13,6 @@ from pathlib import Path
 
 
 from w2l_mission import __version__
-from w2l_mission.geo.grid import LAND
 from w2l_mission.outputs import to_json_value, write_text_atomic
 from w2l_mission.params import NavigationParams
 from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
@@ -92,12 +91,11 @@ def _traffic_json(scenario) -> dict | None:
     if layer is None:
         return None
     ref = scenario.mission.traffic
-    water = scenario.grid.classes != LAND
+    density_max, risk_max, _share = layer.on_water(scenario.grid.classes)
     return {"source": layer.source, "encounter_m": ref.encounter_m, "vessel_speed_m_s": ref.vessel_speed_m_s,
             "exposure_s": scenario.vehicle.gps_fix_hold_s + scenario.vehicle.surface_time_s,
             "formula": "p = 1 - exp(-density * 2 * encounter_m * vessel_speed_m_s * exposure_s)",
-            "density_max_per_km2": float(layer.density[water].max()) if water.any() else 0.0,
-            "risk_max": float(layer.risk[water].max()) if water.any() else 0.0}
+            "density_max_per_km2": density_max, "risk_max": risk_max}
 
 
 def planned_monte_carlo(result: PlanResult) -> tuple[float, list[float]]:
