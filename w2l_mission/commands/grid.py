@@ -63,6 +63,15 @@ def path_geojson(grid: GridMap, path: np.ndarray, name: str, start_snap_m: float
     return collection
 
 
+def _traffic_summary(scenario) -> list[str]:
+    layer = getattr(scenario, "traffic", None)
+    if layer is None:
+        return []
+    density, risk, share = layer.on_water(scenario.grid.classes)
+    return [f"traffic: {layer.source}; up to {density:.2f} vessels per km2, a surfacing's risk up to "
+            f"{100 * risk:.2f} % ({100 * share:.1f} % of the water has traffic)"]
+
+
 def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
     grid = scenario.grid
     counts = grid.counts()
@@ -82,6 +91,7 @@ def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
         f"path: {len(scenario.path)} cells, {scenario.path_length_m / 1000:.2f} km, "
         f"start {scenario.start} moved {scenario.start_snap_m:.0f} m to water, "
         f"goal {scenario.goal} moved {scenario.goal_snap_m:.0f} m",
+        *_traffic_summary(scenario),
         f"wrote {display_path(outdir)}/grid.tif, grid.png, path.geojson in {elapsed_s:.2f} s",
     ]
     return lines
@@ -111,7 +121,7 @@ def run(args) -> int:
     # beside the previous run's picture and path).
     with outputs as folder:
         write_geotiff(grid, folder / "grid.tif")
-        save_map_png(grid, folder / "grid.png", scenario.path, title=title, **given)
+        save_map_png(grid, folder / "grid.png", scenario.path, title=title, traffic=scenario.traffic, **given)
         write_text_atomic(folder / "path.geojson", json.dumps(collection, indent=1) + "\n")
     outdir = outputs.target
     for line in summary_lines(scenario, time.perf_counter() - began, outdir):

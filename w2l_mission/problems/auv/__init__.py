@@ -17,12 +17,14 @@ def build_auv_model(scenario, params):
     from dataclasses import replace
 
     nav = getattr(scenario, "navigation", None)
+    traffic = getattr(scenario, "traffic", None)
+    risk = traffic.risk if traffic is not None else None
     kind = nav.model if nav is not None else "paper-grid"
     if kind == "paper-grid":
         from w2l_mission.problems.auv.grid import build_model
 
         auv = build_model(scenario.grid.classes, scenario.direction, scenario.goal, scenario.model, params,
-                          scenario.grid.cell_size, path=scenario.path)
+                          scenario.grid.cell_size, path=scenario.path, surface_risk=risk)
         leg_cells = 1.0
     else:
         from w2l_mission.geo.path import route_indices
@@ -33,7 +35,7 @@ def build_auv_model(scenario, params):
                                  route_cells=scenario.path[indices], path=scenario.path, nav=nav,
                                  vehicle=scenario.vehicle, planner=params,
                                  hazard_classes=getattr(scenario, "hazard", None),
-                                 current=getattr(scenario, "current", None))
+                                 current=getattr(scenario, "current", None), surface_risk=risk)
         leg_cells = nav.decision_spacing_m / float(scenario.grid.cell_size)
     cells = auv.point_cells(range(auv.n_points))
     return replace(auv, min_depth=unsafe_stretch(scenario.grid.classes, cells, leg_cells) + 1)
