@@ -113,6 +113,9 @@ class ChartSources:
     @property
     def given(self) -> bool:
         return bool(self.enc) or self.depth is not None
+
+
+@dataclass(frozen=True)
 class TrafficRef:
     """`[map.traffic]`: where the vessel density comes from and how it becomes a surfacing's risk.
 
