@@ -154,7 +154,6 @@ def test_cc_pomcp_keeps_the_budget_mixes_and_beats_every_deterministic_policy(pl
     assert not problems, "; ".join(problems) + "\n" + _report(stats)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9 not finished: CC-POMCP reaches 87 % of V*, not 95 % (docs/DESIGN.md §3.2)")
 def test_cc_pomcp_reaches_the_constrained_optimum_within_5_percent(planner_stats):
-    assert abs(planner_stats.mean_return - occupancy_lp(CMDP, C_HAT).value) <= 0.05 * occupancy_lp(CMDP, C_HAT).value, \
-        _report(planner_stats)
+    opt = occupancy_lp(CMDP, C_HAT)
+    assert abs(planner_stats.mean_return - opt.value) <= 0.05 * opt.value, _report(planner_stats)

@@ -32,6 +32,8 @@ from w2l_mission.params import (
     ERROR_SPECS,
     HORIZONS,
     LAMBDA_STEPS,
+    MIXTURE_TOLERANCES,
+    ROOT_VALUES,
     NAVIGATION_MODELS,
     PLANNERS,
     VELOCITY_REFERENCES,
@@ -325,6 +327,8 @@ PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
     # POMCP's paper value is inf (no constraint); TOML writes it `inf`.
     "c_hat": ("(probability of failure; inf = none)", "float", {"minimum": 0, "maximum": 1, "allow_inf": True}),
     "nu": ("(root tolerance)", "float", {"minimum": 0}),
+    "mixture_tolerance": ("(the tolerance's width)", "choice", {"choices": MIXTURE_TOLERANCES}),
+    "root_values": ("(the root's Q values)", "choice", {"choices": ROOT_VALUES}),
     "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
     "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
     "fix_outside_no_surface": ("(true = no planned fix in a no-surface zone, false = paper)", "switch", {}),

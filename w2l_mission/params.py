@@ -12,6 +12,8 @@ ONLINE_PLANNERS = ("cc-pomcp", "pomcp")
 STATIC_PLANNERS = {"m1": 1, "m2": 2, "m3": 3}  # move k times, then localize
 LAMBDA_STEPS = ("harmonic", "constant")
 HORIZONS = ("moves", "steps")
+MIXTURE_TOLERANCES = ("stderr", "ucb")
+ROOT_VALUES = ("greedy", "mean")
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,9 @@ class PlannerParams:
     horizon: str = "moves"            # what depth counts: "moves" (a fix does not advance it) or "steps" (paper)
     simulations: int = 2000
     c_hat: float = 0.10               # cost budget: probability of failure
-    nu: float = 1.0                   # root mixture tolerance, in standard errors
+    nu: float = 1.0                   # root mixture tolerance, in widths
+    mixture_tolerance: str = "stderr"  # the width: "stderr" (of Q_R - lambda Q_C) or "ucb" (the paper's u(a))
+    root_values: str = "greedy"       # the root's Q: "greedy" (under the subtree's most visited actions) or "mean"
     tau: float = 0.0                  # Slater margin for lambda_max; 0 = use c_hat
     lambda_init: float = 0.0
     fix_outside_no_surface: int = 1   # 1 = no fix planned where the dead-reckoned position is in a no-surface zone
@@ -100,6 +104,8 @@ PAPER_CC_POMCP_OVERRIDES = {
     "lambda_step": "constant",
     "gamma": 0.9,
     "horizon": "steps",
+    "mixture_tolerance": "ucb",
+    "root_values": "mean",
     "fix_outside_no_surface": 0,
     "expected_cost_budget": 0,
 }
@@ -107,8 +113,9 @@ PAPER_CC_POMCP_OVERRIDES = {
 PAPER_PLANNER_PARAMS = {
     "cc-pomcp": PlannerParams(**PAPER_CC_POMCP_OVERRIDES),
     "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, lambda_step="constant",
-                           gamma=0.999, kappa=150.0, horizon="steps", c_hat=float("inf"), fix_outside_no_surface=0,
-                           expected_cost_budget=0),
+                           gamma=0.999, kappa=150.0, horizon="steps", mixture_tolerance="ucb", root_values="mean",
+                           c_hat=float("inf"),
+                           fix_outside_no_surface=0, expected_cost_budget=0),
 }
 # The product has no POMCP of its own: the paper's is the unconstrained comparison.
 DEFAULT_PLANNER_PARAMS = {"cc-pomcp": PlannerParams(), "pomcp": PAPER_PLANNER_PARAMS["pomcp"]}

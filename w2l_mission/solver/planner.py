@@ -13,13 +13,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from w2l_mission.errors import input_error
-from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, PLANNERS, PlannerParams
+from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, ROOT_VALUES, PLANNERS, PlannerParams
 from w2l_mission.solver.interface import STATE_DTYPE, Problem
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, expected_immediate_cost, search, steps_cap, update_c_hat,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, TOLERANCE_STDERR, TOLERANCE_UCB, expected_immediate_cost, search, steps_cap,
+    update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
+TOLERANCES = {"stderr": TOLERANCE_STDERR, "ucb": TOLERANCE_UCB}
 
 
 def check_planner_params(params: PlannerParams, source: str = "planner") -> PlannerParams:
@@ -44,6 +46,11 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
             raise bad(name, f"must be a finite number >= 0, got {value!r}")
     if params.lambda_step not in LAMBDA_SCHEDULES:
         raise bad("lambda_step", f"unknown schedule {params.lambda_step!r}; choose one of {', '.join(LAMBDA_SCHEDULES)}")
+    if params.mixture_tolerance not in TOLERANCES:
+        raise bad("mixture_tolerance", f"unknown tolerance {params.mixture_tolerance!r}; choose one of "
+                                       f"{', '.join(TOLERANCES)}")
+    if params.root_values not in ROOT_VALUES:
+        raise bad("root_values", f"unknown {params.root_values!r}; choose one of {', '.join(ROOT_VALUES)}")
     if params.horizon not in HORIZONS:
         raise bad("horizon", f"unknown horizon {params.horizon!r}; choose one of {', '.join(HORIZONS)}")
     for name in ("fix_outside_no_surface", "expected_cost_budget"):
@@ -89,7 +96,7 @@ class Decision:
     root_n: np.ndarray = field(repr=False)
     root_qr: np.ndarray = field(repr=False)
     root_qc: np.ndarray = field(repr=False)
-    root_se: np.ndarray = field(repr=False)   # standard error of each action's Q_R - lambda Q_C
+    root_se: np.ndarray = field(repr=False)   # the mixture's tolerance width per action (a standard error)
     expected_cost: float = math.nan   # C(b, action), computed only when the budget is charged with it
 
     @property
@@ -145,8 +152,8 @@ class OnlinePlanner:
         action, a_lo, a_hi, p_lo, lam, nodes = search(
             pr.step, pr.rollout, pr.legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
             int(p.simulations), self.depth, float(p.gamma), float(p.kappa), self.kappa_lambda, self.constrained,
-            self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu), self._n, self._qr,
-            self._qc, self._se)
+            self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu),
+            TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", self._n, self._qr, self._qc, self._se)
         self.lam = lam
         expected = math.nan
         if self.constrained and p.expected_cost_budget:

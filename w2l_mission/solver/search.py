@@ -223,9 +223,67 @@ SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.float64, 
     types.float64, types.float64, types.float64,  # gamma, kappa, kappa per unit of lambda
     types.boolean,                  # constrained (CC-POMCP) or not (POMCP)
     types.float64, types.float64, types.float64, types.int64,  # lambda, lambda_max, alpha, lambda schedule
-    types.float64, types.float64,   # c_hat, nu
+    types.float64, types.float64, types.int64,   # c_hat, nu, mixture tolerance
+    types.boolean,                  # root values under the greedy subtree policy (else the running means)
     types.int64[::1], types.float64[::1], types.float64[::1], types.float64[::1],  # out: root N(ha), Q_R, Q_C,
 )                                                                                  # std. error of Q_R - lam Q_C
+
+
+TOLERANCE_STDERR, TOLERANCE_UCB = 0, 1  # the root mixture's near-best tolerance (PlannerParams.mixture_tolerance)
+
+
+@njit(cache=True, nogil=True)
+def ucb_widths(n_ha, out, out_cost):
+    """The paper's tolerance widths u(a) = sqrt(ln(N(ha)+1)/(N(ha)+1)), on an absolute scale, and no cost
+    tolerance (costs are equal only when equal)."""
+    for a in range(n_ha.shape[0]):
+        out[a] = np.sqrt(np.log(n_ha[a] + 1.0) / (n_ha[a] + 1.0))
+        out_cost[a] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, imm_r, imm_c, tail_r, tail_c,
+                       edge_head, edge_child, edge_next, root_qr, root_qc):
+    """The root's Q_R and Q_C under the policy the search converged to below it, instead of the running means.
+
+    A running mean Q(h, a) averages every simulation through (h, a), the exploratory ones deeper in the tree
+    included: a subtree that explores a risky action now and then makes a that much costlier than it is when
+    played well (with a cost budget, the exploration's risk is what the root's mixture is computed from). Here
+    every node's value is that of its most visited action -- UCT's own choice, less biased upwards than the
+    best-valued one -- and Q(h, a) = (sum of a's immediate rewards + g_a (the continuations of the simulations
+    that ended at (h, a) + sum over children c of N(c) V(c))) / N(h, a), g_a = gamma for a horizon step, else 1.
+    Children are created after their parents, so one pass from the last node back to the root suffices.
+    """
+    v_r = np.zeros(n_nodes, np.float64)
+    v_c = np.zeros(n_nodes, np.float64)
+    q_r = np.zeros(n_actions, np.float64)
+    q_c = np.zeros(n_actions, np.float64)
+    for node in range(n_nodes - 1, -1, -1):
+        if node_n[node] == 0:
+            continue
+        best, best_n = -1, 0
+        for a in range(n_actions):
+            n = n_ha[node, a]
+            if n == 0:
+                continue
+            cont_r = tail_r[node, a]
+            cont_c = tail_c[node, a]
+            e = edge_head[node, a]
+            while e >= 0:
+                child = edge_child[e]
+                cont_r += node_n[child] * v_r[child]
+                cont_c += node_n[child] * v_c[child]
+                e = edge_next[e]
+            g = gamma if (horizon_mask >> a) & 1 else 1.0
+            q_r[a] = (imm_r[node, a] + g * cont_r) / n
+            q_c[a] = (imm_c[node, a] + g * cont_c) / n
+            if n > best_n:
+                best, best_n = a, n
+            if node == 0:
+                root_qr[a] = q_r[a]
+                root_qc[a] = q_c[a]
+        v_r[node] = q_r[best]
+        v_c[node] = q_c[best]
 
 
 def steps_cap(depth: int) -> int:
@@ -237,7 +295,8 @@ def steps_cap(depth: int) -> int:
 
 @njit(SEARCH_SIG, cache=True, nogil=True)
 def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
-           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, out_n, out_qr, out_qc, out_se):
+           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, out_n, out_qr,
+           out_qc, out_se):
     """Plan one real step from the root belief `particles`.
 
     Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
@@ -274,6 +333,12 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     s_cc = np.zeros(n_actions, np.float64)
     no_se = np.zeros(n_actions, np.float64)
     cost_err = np.zeros(n_actions, np.float64)
+    # per (node, action): the sums of the immediate reward and cost, and of the continuation of the simulations
+    # that ended there (a leaf's rollout, 0 at a terminal step or the horizon), for `greedy_root_values`
+    imm_r = np.zeros((max_nodes, n_actions), np.float64)
+    imm_c = np.zeros((max_nodes, n_actions), np.float64)
+    tail_r = np.zeros((max_nodes, n_actions), np.float64)
+    tail_c = np.zeros((max_nodes, n_actions), np.float64)
     state = np.empty(state_dim, STATE_DTYPE)
 
     n_nodes = 1
@@ -328,11 +393,16 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
             node = child
         g_r = leaf_r
         g_c = leaf_c
+        last = length - 1
+        tail_r[path_node[last], path_action[last]] += leaf_r
+        tail_c[path_node[last], path_action[last]] += leaf_c
         for i in range(length - 1, -1, -1):
             g_r = path_r[i] + path_g[i] * g_r
             g_c = path_c[i] + path_g[i] * g_c
             nd = path_node[i]
             a = path_action[i]
+            imm_r[nd, a] += path_r[i]
+            imm_c[nd, a] += path_c[i]
             node_n[nd] += 1
             n_ha[nd, a] += 1
             q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]
@@ -347,7 +417,13 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
             n_updates += 1
             use_lam = update_lambda(use_lam, q_c[0, a_tilde], c_hat, alpha, lam_max, schedule, n_updates)
 
-    root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, use_lam, out_se, cost_err)
+    if tolerance == TOLERANCE_UCB:
+        ucb_widths(n_ha[0], out_se, cost_err)
+    else:
+        root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, use_lam, out_se, cost_err)
+    if greedy:
+        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, imm_r, imm_c, tail_r, tail_c,
+                           edge_head, edge_child, edge_next, q_r[0], q_c[0])
     for a in range(n_actions):
         out_n[a] = n_ha[0, a]
         out_qr[a] = q_r[0, a]
