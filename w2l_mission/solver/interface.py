@@ -54,6 +54,23 @@ PROGRESS_T = types.FunctionType(PROGRESS_SIG)
 NO_OBSERVATION = -1
 
 
+def first_class(dispatcher, signature):
+    """`dispatcher`'s compiled `signature` as a first-class function value with its address resolved once.
+
+    Passing the dispatcher itself costs numba a compile-result lookup per argument and call (about 30-60 us
+    each, measured: three of them were a fifth of a decision); the wrapper-address object is unboxed by
+    reading the address."""
+    from numba.core.types.function_type import CompileResultWAP
+
+    return CompileResultWAP(dispatcher.overloads[signature.args])
+
+
+def entry_point(dispatcher, signature):
+    """The compiled `signature` of `dispatcher`, called without the dispatcher's type resolution (which costs
+    more than a small search does; the arguments must then have exactly the signature's types)."""
+    return dispatcher.overloads[signature.args].entry_point
+
+
 @dataclass(frozen=True)
 class Problem:
     """A compiled problem for `w2l_mission.solver.planner.OnlinePlanner`."""

@@ -14,10 +14,12 @@ import numpy as np
 
 from w2l_mission.errors import input_error
 from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, ROOT_VALUES, PLANNERS, PlannerParams
-from w2l_mission.solver.interface import STATE_DTYPE, Problem
+from w2l_mission.solver.interface import (
+    LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Problem, entry_point, first_class,
+)
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, TOLERANCE_STDERR, TOLERANCE_UCB, expected_immediate_cost, search, steps_cap,
-    update_c_hat,
+    EXPECTED_COST_SIG, LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB,
+    expected_immediate_cost, search, steps_cap, update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
@@ -135,6 +137,12 @@ class OnlinePlanner:
         self._qr = np.zeros(problem.n_actions, np.float64)
         self._qc = np.zeros(problem.n_actions, np.float64)
         self._se = np.zeros(problem.n_actions, np.float64)
+        # Resolved once: the problem's functions as first-class values, the compiled search and C(b, a).
+        self._step = first_class(problem.step, STEP_SIG)
+        self._rollout = first_class(problem.rollout, ROLLOUT_SIG)
+        self._legal = first_class(problem.legal, LEGAL_SIG)
+        self._search = entry_point(search, SEARCH_SIG)
+        self._expected_cost = entry_point(expected_immediate_cost, EXPECTED_COST_SIG)
         every_action = (1 << problem.n_actions) - 1
         self.horizon_mask = (int(problem.horizon_actions) if params.horizon == "moves" and problem.horizon_actions >= 0
                              else every_action)
@@ -149,15 +157,15 @@ class OnlinePlanner:
         particles = np.ascontiguousarray(root_particles, dtype=STATE_DTYPE)
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
-        action, a_lo, a_hi, p_lo, lam, nodes = search(
-            pr.step, pr.rollout, pr.legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
+        action, a_lo, a_hi, p_lo, lam, nodes = self._search(
+            self._step, self._rollout, self._legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
             int(p.simulations), self.depth, float(p.gamma), float(p.kappa), self.kappa_lambda, self.constrained,
             self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu),
             TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", self._n, self._qr, self._qc, self._se)
         self.lam = lam
         expected = math.nan
         if self.constrained and p.expected_cost_budget:
-            expected = float(expected_immediate_cost(pr.step, pr.mi, pr.mf, particles, int(action)))
+            expected = float(self._expected_cost(self._step, pr.mi, pr.mf, particles, int(action)))
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
                         self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy(), expected)
 

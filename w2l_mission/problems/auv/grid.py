@@ -137,7 +137,7 @@ def initial_state(start) -> np.ndarray:
 
 
 # --- compiled core --------------------------------------------------------------------------------------
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def cell_class(mi, r, c):
     """The class of (r, c), or -1 off the grid."""
     r, c = np.int64(r), np.int64(c)
@@ -147,7 +147,7 @@ def cell_class(mi, r, c):
     return mi[MI_HEADER + r * w + c]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def cell_direction(mi, r, c):
     r, c = np.int64(r), np.int64(c)
     h, w = mi[MI_H], mi[MI_W]
@@ -156,7 +156,7 @@ def cell_direction(mi, r, c):
     return mi[MI_HEADER + h * w + r * w + c]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def path_position(mi, r, c):
     """The waypoint index of cell (r, c), -1 off the path."""
     r, c = np.int64(r), np.int64(c)
@@ -166,7 +166,7 @@ def path_position(mi, r, c):
     return mi[MI_HEADER + 2 * h * w + r * w + c]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def surfacing_risk(mi, mf, r, c):
     """(P(a surfacing in cell (r, c) fails), its cause): 1 and no-surface in a NO_SURFACE cell, the traffic's p
     and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read (docs/DESIGN.md §2.5)."""
@@ -177,7 +177,7 @@ def surfacing_risk(mi, mf, r, c):
     return mf[MF_SIZE + np.int64(r) * mi[MI_W] + np.int64(c)], CAUSE_TRAFFIC
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def move_available(state, mi):
     """move needs a command: none when the dead-reckoned cell is the goal (or has no route to the path)."""
     if state[DR] == mi[MI_GOAL_R] and state[DC] == mi[MI_GOAL_C]:
@@ -185,7 +185,7 @@ def move_available(state, mi):
     return cell_direction(mi, state[DR], state[DC]) != NO_DIRECTION
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def localize_available(state, mi, mf):
     """With `fix_outside_no_surface`, not where the dead-reckoned cell is NO_SURFACE; under a horizon counted
     in steps (the paper's configuration), not straight after an exact fix (module docstring)."""
@@ -194,7 +194,7 @@ def localize_available(state, mi, mf):
     return not (mf[MF_FIX_OUTSIDE_NS] > 0.0 and cell_class(mi, state[DR], state[DC]) == NO_SURFACE)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def transition(state, action, u, z_row, z_col, mi, mf):
     """One step of the model, mutating `state`; deterministic given the draws.
 
@@ -257,7 +257,7 @@ def transition(state, action, u, z_row, z_col, mi, mf):
     return reward, 0.0, np.int64(fr * w + fc), False, CAUSE_NONE
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def sampled_transition(state, action, mi, mf):
     """`transition` with its draws from numba's stream: the motion outcome always, the GPS error only for
     a fix with GPS noise set (so a noise-free model draws one number per step)."""
