@@ -296,13 +296,14 @@ def _wall_corridor(params):
     return build_model(classes, direction, (0, 5), exact, params)
 
 
+@pytest.mark.parametrize("root_values", ["mean", "greedy"])
 @pytest.mark.parametrize("name", ["cc-pomcp", "pomcp"])
-def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name):
+def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name, root_values):
     """The vehicle is one cell ahead of where it believes: whatever it does, its third move grounds it, so
     every simulation's discounted cost is gamma^2 -- fixes in between change neither the discount nor the
     horizon, and a depth of exactly 3 moves must still see that move (tree and rollout together)."""
     params = replace(paper_params("cc-pomcp"), name=name, horizon="moves", gamma=0.8, depth=3, simulations=400,
-                     c_hat=1e9 if name == "pomcp" else 0.1)
+                     c_hat=1e9 if name == "pomcp" else 0.1, root_values=root_values)
     model = _wall_corridor(params)
     planner = OnlinePlanner(model.problem(), params)
     state = initial_state((0, 0))
