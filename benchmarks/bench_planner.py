@@ -1,10 +1,14 @@
-"""Planner benchmark: decision time, simulations per second, whole-run time and compile/cache start-up.
+"""Planner benchmark: decision time against the model's generative floor, simulations per second, whole-run
+time and compile/cache start-up.
 
     python benchmarks/bench_planner.py [--mission training] [--runs 4] [--skip-startup]
 
-At the paper's parameters (1000 particles, depth 8, 2000 simulations) on ENV-TRAINING:
-- per-decision planning time of POMCP and CC-POMCP (median, 10th/90th percentile, max) over every decision
-  of `--runs` whole runs (at least 50 decisions), and the simulations per second that gives;
+On ENV-TRAINING (1000 particles, 2000 simulations):
+- the generative floor of a decision measured beside the planners: 2000 x 8 steps of the model alone, no
+  tree (`_common.generative_floor`);
+- per-decision planning time of POMCP (paper), `cc-pomcp` and `cc-pomcp-paper` (median, 10th/90th
+  percentile, max, and the median over the floor) over every decision of `--runs` whole runs (at least 50
+  decisions), and the simulations per second that gives;
 - the whole run's wall time (median over the runs);
 - start-up in a fresh process: import + first decision with an empty numba cache (NUMBA_CACHE_DIR pointing
   at a new temporary folder: everything compiles) and again with that cache filled (everything loads).
@@ -27,7 +31,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from _common import cpu_name  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
+from _common import cpu_name, generative_floor  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 STARTUP_SNIPPET = """
 import time
@@ -60,41 +64,44 @@ def main() -> int:
     parser.add_argument("--skip-startup", action="store_true", help="skip the fresh-process start-up timing")
     args = parser.parse_args()
 
-    from w2l_mission.params import paper_params
     from w2l_mission.scenario import builtin_scenario
-    from w2l_mission.sim.run import run_once
+    from w2l_mission.sim.configs import scenario_params
+    from w2l_mission.sim.run import run_scenario
 
     scenario = builtin_scenario(args.mission)
-    classes, path, direction = scenario.grid.classes, scenario.path, scenario.direction
+    path = scenario.path
+    configs = ("pomcp", "cc-pomcp", "cc-pomcp-paper")
     # warm up: compile (or load) everything before timing
-    run_once(classes, path, direction, planner="cc-pomcp", seed=0, max_steps=2)
-    run_once(classes, path, direction, planner="pomcp", seed=0, max_steps=2)
+    for name in configs:
+        config, params = scenario_params(scenario, name)
+        run_scenario(scenario, config.planner, seed=0, params=params, max_steps=2)
+    floor = generative_floor(scenario)
 
     print(f"w2l-mission planner benchmark: {scenario.name}, {scenario.grid.height}x{scenario.grid.width} grid, "
           f"path {len(path)} cells; {cpu_name()}, Python {platform.python_version()}")
-    header = (f"{'planner':<9} {'decisions':>9} {'median ms':>10} {'p10 ms':>8} {'p90 ms':>8} {'max ms':>8} "
-              f"{'sims/s':>10} {'run s':>7}  outcomes")
+    print(f"generative floor (2000 x 8 model steps, no tree): {floor:.3f} ms")
+    header = (f"{'planner':<15} {'decisions':>9} {'median ms':>10} {'x floor':>7} {'p10 ms':>8} {'p90 ms':>8} "
+              f"{'max ms':>8} {'sims/s':>10} {'run s':>7}  outcomes")
     print(header)
     print("-" * len(header))
-    for planner in ("pomcp", "cc-pomcp"):
-        params = paper_params(planner)
+    for name in configs:
+        config, params = scenario_params(scenario, name)
         times, run_walls, outcomes = [], [], []
         seed = 0
         while seed < args.runs or len(times) < 50:
             began = time.perf_counter()
-            rec = run_once(classes, path, direction, planner=planner, params=params, seed=seed)
+            rec = run_scenario(scenario, config.planner, seed=seed, params=params)
             run_walls.append(time.perf_counter() - began)
             times.extend(rec.planning_time_s)
             outcomes.append(rec.outcome[0])
             seed += 1
         t = np.array(times) * 1000
         median = float(np.median(t))
-        print(f"{planner:<9} {len(t):>9} {median:>10.2f} {np.percentile(t, 10):>8.2f} {np.percentile(t, 90):>8.2f} "
-              f"{t.max():>8.2f} {params.simulations / (median / 1000):>10,.0f} {statistics.median(run_walls):>7.2f}  "
-              f"{''.join(outcomes)} (g=goal f=failed t=timeout)")
-    p = paper_params("cc-pomcp")
-    print(f"parameters: {p.particles} particles, depth {p.depth}, {p.simulations} simulations (paper); "
-          "decision time = root particles + search + policy, as in a run")
+        print(f"{name:<15} {len(t):>9} {median:>10.2f} {median / floor:>7.1f} {np.percentile(t, 10):>8.2f} "
+              f"{np.percentile(t, 90):>8.2f} {t.max():>8.2f} {params.simulations / (median / 1000):>10,.0f} "
+              f"{statistics.median(run_walls):>7.2f}  {''.join(outcomes)} (g=goal f=failed t=timeout)")
+    print("parameters: each configuration's (docs/DESIGN.md §3); decision time = root particles + search + "
+          "policy, as in a run")
 
     if not args.skip_startup:
         with tempfile.TemporaryDirectory(prefix="w2l-numba-cold-") as cache:

@@ -14,8 +14,6 @@ MODELS = ("metric", "paper-grid")
 
 def build_auv_model(scenario, params):
     """The compiled model of `scenario` for a planner with `params` (its rewards and planner switches)."""
-    from dataclasses import replace
-
     nav = getattr(scenario, "navigation", None)
     traffic = getattr(scenario, "traffic", None)
     risk = traffic.risk if traffic is not None else None
@@ -37,8 +35,15 @@ def build_auv_model(scenario, params):
                                  hazard_classes=getattr(scenario, "hazard", None),
                                  current=getattr(scenario, "current", None), surface_risk=risk)
         leg_cells = nav.decision_spacing_m / float(scenario.grid.cell_size)
+    return with_route_horizon(auv, scenario.grid.classes, leg_cells)
+
+
+def with_route_horizon(auv, classes, leg_cells: float):
+    """`auv` with the shortest horizon its route needs (`unsafe_stretch` + 1, docs/DESIGN.md §3)."""
+    from dataclasses import replace
+
     cells = auv.point_cells(range(auv.n_points))
-    return replace(auv, min_depth=unsafe_stretch(scenario.grid.classes, cells, leg_cells) + 1)
+    return replace(auv, min_depth=unsafe_stretch(classes, cells, leg_cells) + 1)
 
 
 def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
