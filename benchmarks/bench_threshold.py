@@ -11,8 +11,9 @@ of `w2l_mission.sim.configs.CONFIGS` (`cc-pomcp`, `cc-pomcp-paper`, `pomcp`, ...
 `LABEL[@BASE]:field=value,...`: the registry entry BASE (the product's CC-POMCP when BASE is not one)
 with PlannerParams overrides, shown as LABEL, e.g. `hi-sims:simulations=10000` or
 `paper-d16@cc-pomcp-paper:depth=16`. The columns `mix %` (decisions whose root policy mixed) and `lam max`
-(the median over runs of the largest lambda) show the constraint at work. `--per-step ENV` instead prints where along the path the particle
-failures accumulate (mean failed fraction per path index, and the budget and lambda the planner saw).
+(the median over runs of the largest lambda) show the constraint at work. `--per-step ENV` instead prints
+where along the path the particle failures accumulate (mean failed fraction per path index, and the budget and
+lambda the planner saw).
 """
 
 from __future__ import annotations

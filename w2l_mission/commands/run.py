@@ -75,7 +75,8 @@ def summary(record, params, label: str | None = None) -> list[str]:
         times = sorted(record.planning_time_s)
         median = times[len(times) // 2]
         lines.append(f"planning {1000 * median:.2f} ms per decision (median), {1000 * times[-1]:.2f} ms max; "
-                     f"{params.simulations} simulations, {params.particles} particles, depth {params.depth}")
+                     f"{params.simulations} simulations, {params.particles} particles, horizon "
+                     f"{record.search_depth} {params.horizon}")
     if record.deprived_steps:
         lines.append(f"note: every particle failed at step(s) {record.deprived_steps[:10]}; the belief was reset "
                      "to the dead-reckoned cell")

@@ -56,6 +56,7 @@ class RunRecord:
     true_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     dr_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     model: str = "paper-grid"
+    search_depth: int = 0              # the online planner's horizon (its depth or the route's, docs/DESIGN.md §3)
     progress: list[int] = field(default_factory=list)           # waypoint / station index before each step
     failed_fraction: list[float] = field(default_factory=list)   # of the belief's particles, at that step
     lam: list[float] = field(default_factory=list)               # lambda after the step's search
@@ -142,6 +143,7 @@ def run_model(auv, *, planner: str, params: PlannerParams, seed: int, max_steps:
     rec = RunRecord(planner=planner, seed=int(seed), scenario=name, outcome="timeout", failure_cause=None,
                     steps=0, localizations=0, cumulative_collision_pct=0.0, total_return=0.0,
                     discounted_return=0.0, start=auv.start_cell, goal=auv.goal_cell, model=auv.kind,
+                    search_depth=hlp.depth if online else 0,
                     particles=[] if keep_particles else None)
     true_cells, dr_cells = [true_cell], [dr_cell]
     position, dead_reckoned = auv.positions_m(state)

@@ -3,15 +3,16 @@
 The search knows nothing about the AUV: a problem plugs in through `w2l_mission.solver.interface`.
 
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
-always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
-of a linked list of observation edges (a move has a single edge, observation -1; a localize has one edge per
-observed cell). States are not stored in the nodes: every simulation draws its start state from the root
-particles (POMCP's root sampling) and the belief between real steps is kept by the particle filter of
-the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step while lambda is carried
-over by the caller.
+always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C, the sums that
+`greedy_root_values` needs, and the head of a linked list of observation edges (a move has a single edge,
+observation -1; a localize has one edge per observed cell). States are not stored in the nodes: every
+simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
+steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
+while lambda is carried over by the caller.
 
-The small pieces (UCB choice, root mixture, lambda and budget updates) are separate compiled functions so
-that they can be tested against docs/DESIGN.md §3's formulas on hand-made statistics.
+The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
+root values) are separate compiled functions so that they can be tested against docs/DESIGN.md §3's formulas
+on hand-made statistics.
 `expected_immediate_cost` gives the belief's immediate cost C(b, a) of a real step, for a planner that
 charges its budget with it (`PlannerParams.expected_cost_budget`, docs/THRESHOLD.md).
 """
@@ -22,6 +23,7 @@ import numpy as np
 from numba import njit, types
 
 from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, ROLLOUT_T, STATE_DTYPE, STEP_T
+
 
 @njit(cache=True)
 def seed_numba(seed: int) -> None:
