@@ -31,6 +31,7 @@ from numba import njit, types
 
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk
+from w2l_mission.problems.auv import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
 from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, PROGRESS_T, SIM_STEP_T, STATE_DTYPE
 
@@ -110,7 +111,7 @@ def fix_candidates(scenario, auv, n_points: int) -> list[int]:
     inner = list(range(1, n_points - 1))
     if not inner:
         return []
-    cells = np.floor(auv.point_cells(inner) + 0.5).astype(np.int64)
+    cells = nearest_cells(auv.point_cells(inner))
     return [i for i, cell in zip(inner, cells) if scenario.grid.classes[tuple(cell)] != NO_SURFACE]
 
 

@@ -20,7 +20,7 @@ from w2l_mission.plan.optimal import (
 from w2l_mission.plan.schedule import (
     RiskEstimate, clopper_pearson, estimate_risk, sample_executions, schedule_from_record,
 )
-from w2l_mission.problems.auv import build_auv_model
+from w2l_mission.problems.auv import build_auv_model, nearest_cells
 from w2l_mission.sim.configs import OPTIMAL_PLANNER, scenario_params
 from w2l_mission.sim.run import RunRecord, default_max_steps, resolve_params, run_model
 
@@ -157,7 +157,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
                            f"{record.outcome}{cause} after {record.steps} steps; no schedule to export. Raise "
                            "model.max_steps, or give the planner more simulations or a route with more room")
         schedule = schedule_from_record(record)
-        cells = np.floor(auv.point_cells(schedule) + 0.5).astype(np.int64)
+        cells = nearest_cells(auv.point_cells(schedule))
         in_zone = [i for i, cell in zip(schedule, cells) if scenario.grid.classes[tuple(cell)] == NO_SURFACE]
         if in_zone:
             raise W2LError(f"{label} scheduled a surfacing inside a no-surface zone (decision point {in_zone[0]}); "

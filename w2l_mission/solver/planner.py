@@ -46,15 +46,11 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
         value = getattr(params, name)
         if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
             raise bad(name, f"must be a finite number >= 0, got {value!r}")
-    if params.lambda_step not in LAMBDA_SCHEDULES:
-        raise bad("lambda_step", f"unknown schedule {params.lambda_step!r}; choose one of {', '.join(LAMBDA_SCHEDULES)}")
-    if params.mixture_tolerance not in TOLERANCES:
-        raise bad("mixture_tolerance", f"unknown tolerance {params.mixture_tolerance!r}; choose one of "
-                                       f"{', '.join(TOLERANCES)}")
-    if params.root_values not in ROOT_VALUES:
-        raise bad("root_values", f"unknown {params.root_values!r}; choose one of {', '.join(ROOT_VALUES)}")
-    if params.horizon not in HORIZONS:
-        raise bad("horizon", f"unknown horizon {params.horizon!r}; choose one of {', '.join(HORIZONS)}")
+    for name, choices in (("lambda_step", LAMBDA_SCHEDULES), ("mixture_tolerance", TOLERANCES),
+                          ("root_values", ROOT_VALUES), ("horizon", HORIZONS)):
+        value = getattr(params, name)
+        if value not in choices:
+            raise bad(name, f"unknown {name.replace('_', ' ')} {value!r}; choose one of {', '.join(choices)}")
     for name in ("fix_outside_no_surface", "expected_cost_budget"):
         value = getattr(params, name)
         if not isinstance(value, (bool, int, np.integer)) or value not in (0, 1):

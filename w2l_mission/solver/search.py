@@ -288,7 +288,8 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, im
         v_c[node] = q_c[best]
 
 
-def steps_cap(depth: int) -> int:
+@njit(cache=True)
+def steps_cap(depth):
     """The most steps of one simulation's walk in the tree: `depth` horizon-advancing steps and as many others
     again plus one (a fix before every move and at the end). Only a walk that repeats a step advancing nothing
     reaches it; the default policy then completes the horizon."""
@@ -315,7 +316,7 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     """
     n_particles, state_dim = particles.shape
     max_nodes = simulations + 1
-    max_len = 2 * depth + 1   # steps_cap(depth)
+    max_len = steps_cap(depth)
     node_n = np.zeros(max_nodes, np.int64)
     node_legal = np.zeros(max_nodes, np.int64)
     n_ha = np.zeros((max_nodes, n_actions), np.int64)
@@ -395,16 +396,18 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
             node = child
         g_r = leaf_r
         g_c = leaf_c
-        last = length - 1
-        tail_r[path_node[last], path_action[last]] += leaf_r
-        tail_c[path_node[last], path_action[last]] += leaf_c
+        if greedy:
+            last = length - 1
+            tail_r[path_node[last], path_action[last]] += leaf_r
+            tail_c[path_node[last], path_action[last]] += leaf_c
         for i in range(length - 1, -1, -1):
             g_r = path_r[i] + path_g[i] * g_r
             g_c = path_c[i] + path_g[i] * g_c
             nd = path_node[i]
             a = path_action[i]
-            imm_r[nd, a] += path_r[i]
-            imm_c[nd, a] += path_c[i]
+            if greedy:
+                imm_r[nd, a] += path_r[i]
+                imm_c[nd, a] += path_c[i]
             node_n[nd] += 1
             n_ha[nd, a] += 1
             q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]

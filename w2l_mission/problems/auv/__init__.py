@@ -46,6 +46,13 @@ def with_route_horizon(auv, classes, leg_cells: float):
     return replace(auv, min_depth=unsafe_stretch(classes, cells, leg_cells) + 1)
 
 
+def nearest_cells(point_cells):
+    """The grid cell (row, col) of each decision point given as `point_cells`' fractional coordinates."""
+    import numpy as np
+
+    return np.floor(np.asarray(point_cells) + 0.5).astype(np.int64)
+
+
 def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
     """The most consecutive decision points on the route where a fix is not safe: within one leg
     (`leg_cells`, in cells) of a no-surface zone, where a vehicle that surfaces after a leg of drift may be in it.
@@ -64,11 +71,9 @@ def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
         return 0
     reach = max(1, int(np.ceil(leg_cells)))
     near = binary_dilation(zones, structure=np.ones((2 * reach + 1, 2 * reach + 1), bool))
-    h, w = near.shape
-    rows = np.clip(np.rint(point_cells[:, 0]).astype(int), 0, h - 1)
-    cols = np.clip(np.rint(point_cells[:, 1]).astype(int), 0, w - 1)
+    cells = nearest_cells(point_cells)
     longest = run = 0
-    for unsafe in near[rows, cols]:
+    for unsafe in near[cells[:, 0], cells[:, 1]]:
         run = run + 1 if unsafe else 0
         longest = max(longest, run)
     return longest
