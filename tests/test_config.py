@@ -143,11 +143,14 @@ def test_broken_toml_and_missing_file(tmp_path):
 
 
 def test_planner_switches_take_toml_booleans():
-    data = real(planner={"cc-pomcp": {"expected_cost_budget": True, "fix_outside_no_surface": False}})
+    data = real(planner={"cc-pomcp": {"expected_cost_budget": True, "fix_outside_no_surface": False,
+                                      "filter_spread_in_model": False}})
     params = mission_from_dict(data, folder=Path("/tmp")).planners["cc-pomcp"]
     assert params.expected_cost_budget == 1 and params.fix_outside_no_surface == 0
+    assert params.filter_spread_in_model == 0
     fails(real(planner={"expected_cost_budget": 2}), "planner.expected_cost_budget", "true or false", "got 2")
     fails(real(planner={"fix_outside_no_surface": "yes"}), "planner.fix_outside_no_surface", "got 'yes'")
+    fails(real(planner={"filter_spread_in_model": 1.5}), "planner.filter_spread_in_model", "got 1.5")
 
 
 def test_a_zero_gps_hold_is_refused():

@@ -42,10 +42,11 @@ def state_at(true_cell, dr_cell, fixed=0):
 def test_defaults_are_the_whole_mission_bound_and_the_paper_is_its_own_configuration():
     assert PlannerParams() == PLUS
     assert PLUS.fix_outside_no_surface == 1 and PLUS.expected_cost_budget == 1 and PLUS.gamma == 1.0
-    assert (PLUS.horizon, PLUS.lambda_step) == ("moves", "harmonic")
+    assert (PLUS.horizon, PLUS.lambda_step, PLUS.filter_spread_in_model) == ("moves", "harmonic", 1)
     for planner in ("cc-pomcp", "pomcp"):
         p = paper_params(planner)
         assert p.fix_outside_no_surface == 0 and p.expected_cost_budget == 0 and p.horizon == "steps"
+        assert p.filter_spread_in_model == 0
     assert paper_params("cc-pomcp") == replace(PLUS, **PAPER_CC_POMCP_OVERRIDES)
     assert lane_corridor().mf[MF_FIX_OUTSIDE_NS] == 0.0
     assert lane_corridor(PLUS).mf[MF_FIX_OUTSIDE_NS] == 1.0

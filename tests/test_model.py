@@ -2,6 +2,7 @@
 move availability, localize, rewards and costs, and the particle belief."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -213,6 +214,55 @@ def test_reinvigoration_moves_a_fraction_onto_navigable_cells_only():
     cells = bel.initial_belief((3, 1), 5000)
     bel._reinvigorate(cells, 1.0, m.mi)
     assert not np.any(classes[cells[:, 0], cells[:, 1]] == LAND)
+
+
+def test_the_search_model_spreads_the_position_as_the_filter_does_with_the_same_draws():
+    """The product's search sees the filter's reinvigoration (`filter_spread_in_model`): after a move the true
+    cell moves one cell, in one of the four directions, with the filter's probability -- decided by the move's
+    own draw, so that draw for draw the motion is exactly the plain model's and the spread is independent of it."""
+    from w2l_mission.params import default_params
+    from w2l_mission.problems.auv.grid import auv_spread_step
+
+    classes, direction = open_area()
+    model = ModelParams(reinvigoration=0.2)
+    product = model_on(classes, direction, goal=(3, 11), model=model, params=default_params("cc-pomcp"))
+    assert product.problem().step is auv_spread_step
+    # the paper's planners, and the product's with the switch off, plan on the plain model
+    assert model_on(classes, direction, goal=(3, 11), model=model).problem().step is auv_step
+    off = model_on(classes, direction, goal=(3, 11), model=model,
+                   params=replace(default_params("cc-pomcp"), filter_spread_in_model=0))
+    assert off.problem().step is auv_step
+    n = 20000
+    ends = {}
+    for name, f in (("plain", auv_step), ("spread", auv_spread_step)):
+        seed_numba(5)
+        out = np.empty((n, 2))
+        for i in range(n):
+            s = state_at((3, 2))
+            f(s, MOVE, product.mi, product.mf)
+            out[i] = s[0], s[1]
+        ends[name] = out
+    offset = ends["spread"] - ends["plain"]
+    moved = np.abs(offset).sum(axis=1) > 0
+    assert np.all(np.abs(offset).sum(axis=1) <= 1)           # one cell at most, along a grid axis
+    assert abs(moved.mean() - 0.2) < 5 * math.sqrt(0.2 * 0.8 / n)
+    # independent of the motion's outcome (1, 2 or 0 cells) and uniform over the four directions
+    for advance in (1, 2, 0):
+        sel = ends["plain"][:, 1] - 2 == advance
+        assert sel.sum() > 300 and abs(moved[sel].mean() - 0.2) < 5 * math.sqrt(0.2 * 0.8 / sel.sum())
+    counts = [int(np.sum(np.all(offset == d, axis=1))) for d in ([-1, 0], [1, 0], [0, -1], [0, 1])]
+    assert stats.chisquare(counts).pvalue > 1e-4, counts
+
+
+def test_the_spread_keeps_off_land_and_the_goal():
+    from w2l_mission.problems.auv.grid import spread_cell
+
+    classes, direction = corridor(row_classes=[0, 0, LAND, 0, 0])
+    m = model_on(classes, direction, goal=(0, 4))
+    assert tuple(spread_cell(m.mi, 0, 1, 3)) == (0, 1)   # onto the land: stays
+    assert tuple(spread_cell(m.mi, 0, 1, 0)) == (0, 1)   # off the grid: stays
+    assert tuple(spread_cell(m.mi, 0, 3, 3)) == (0, 3)   # onto the goal: stays
+    assert tuple(spread_cell(m.mi, 0, 1, 2)) == (0, 0)
 
 
 def test_localize_puts_every_particle_at_the_fix_and_no_surface_fraction():

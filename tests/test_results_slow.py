@@ -29,9 +29,9 @@ def test_the_published_study_reproduces(tmp_path):
     spec = make_spec(configs=configs, runs=100, seed=0)
     run_study(spec, tmp_path / "study", progress=False, figures=False, log=lambda _: None)
     assert rows(tmp_path / "study" / "summary.csv") == published
-    # The product's CC-POMCP bounds the whole mission: its mean cumulative collision is within the budget, but
-    # in TUNNEL, where it is at the threshold (10.09 %, docs/RESULTS.md) -- still under the paper's configuration.
+    # The product's CC-POMCP bounds the whole mission: its mean cumulative collision is within the budget in every
+    # environment, and in TUNNEL (9.8 %, docs/RESULTS.md) under the paper's configuration, which exceeds it.
     collision = {key: float(row["collision_pct_mean"]) for key, row in published.items()}
-    for env in ("training", "training-nolanes", "stt"):
+    for env in ("training", "training-nolanes", "tunnel", "stt"):
         assert collision[(env, "cc-pomcp")] <= 10.0
     assert collision[("tunnel", "cc-pomcp")] < collision[("tunnel", "cc-pomcp-paper")]

@@ -13,8 +13,8 @@ from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, draw_from_mixture, root_mixture, root_std_errs, seed_numba, ucb_select,
-    update_c_hat, update_lambda,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, draw_from_mixture, greedy_root_values, root_mixture, root_std_errs,
+    seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
 
 ALL = 0b111
@@ -32,11 +32,22 @@ def mix(n, q_r, q_c, mask, lam, c_hat, nu, se=None, cost_se=None):
 
 
 # --- in-tree UCB --------------------------------------------------------------------------------------
+TABLES = ucb_tables(100)
+
+
+def test_ucb_tables_are_the_bonus_factors():
+    sqrt_log, inv_sqrt = TABLES
+    for n in (1, 2, 7, 101):
+        assert sqrt_log[n] == pytest.approx(math.sqrt(math.log(n + 1)), rel=1e-15)
+        assert inv_sqrt[n] == pytest.approx(1 / math.sqrt(n), rel=1e-15)
+    assert len(sqrt_log) == len(inv_sqrt) == 102   # every count up to simulations + 1
+
+
 def test_ucb_tries_unvisited_legal_actions_first():
     n_ha = arr(5, 0, 0, dtype=np.int64)
-    assert ucb_select(5, n_ha, arr(9.0, 0, 0), arr(0.0, 0, 0), ALL, 0.0, 1.0) == 1
+    assert ucb_select(5, n_ha, arr(9.0, 0, 0), arr(0.0, 0, 0), ALL, 0.0, 1.0, *TABLES) == 1
     # action 1 illegal: the next unvisited legal one
-    assert ucb_select(5, n_ha, arr(9.0, 0, 0), arr(0.0, 0, 0), 0b101, 0.0, 1.0) == 2
+    assert ucb_select(5, n_ha, arr(9.0, 0, 0), arr(0.0, 0, 0), 0b101, 0.0, 1.0, *TABLES) == 2
 
 
 def test_ucb_maximises_the_lagrangian_plus_exploration():
@@ -44,9 +55,9 @@ def test_ucb_maximises_the_lagrangian_plus_exploration():
     q_r, q_c = arr(1.0, 2.0, 0.5), arr(0.0, 0.8, 0.1)
     for lam, kappa in [(0.0, 0.0), (2.0, 0.0), (0.0, 5.0), (3.0, 1.5)]:
         expected = [q_r[a] - lam * q_c[a] + kappa * math.sqrt(math.log(n_h + 1) / n_ha[a]) for a in range(3)]
-        assert ucb_select(n_h, n_ha, q_r, q_c, ALL, lam, kappa) == int(np.argmax(expected))
+        assert ucb_select(n_h, n_ha, q_r, q_c, ALL, lam, kappa, *TABLES) == int(np.argmax(expected))
     # illegal actions are never chosen, whatever their value
-    assert ucb_select(n_h, n_ha, arr(100.0, 0, 0), q_c, 0b110, 0.0, 0.0) != 0
+    assert ucb_select(n_h, n_ha, arr(100.0, 0, 0), q_c, 0b110, 0.0, 0.0, *TABLES) != 0
 
 
 SE = arr(0.1, 0.1)  # standard errors that make a difference of 0.05 a near-tie at nu = 1
@@ -319,6 +330,32 @@ def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name, 
     seed_numba(7)
     d = planner.decide(np.tile(state, (20, 1)))
     assert (d.root_qc < 0.8 ** 2 / 2).all()
+
+
+def test_greedy_root_values_replace_the_subtrees_exploration_by_its_most_visited_action():
+    """A hand-made tree: root action 0 (a horizon step, gamma = 0.5, immediate reward 2 and cost 0) ran 5
+    simulations, 4 of them into child node 1 and 1 ending in a leaf of 6 (cost 0.2); the child played
+    action 0 three times (return 10, cost 0.1) and action 1 once (return 50, cost 0.5). Under the child's most
+    visited action every continuation through it is (10, 0.1); the running means average the 50 in."""
+    gamma = 0.5
+    conts_r, conts_c = [10, 10, 10, 50, 6], [0.1, 0.1, 0.1, 0.5, 0.2]
+    node_n = arr(5 + 2, 4, dtype=np.int64)
+    n_ha = np.array([[5, 2], [3, 1]], np.int64)
+    q_r = np.array([[np.mean([2 + gamma * g for g in conts_r]), 4.0], [10.0, 50.0]])
+    q_c = np.array([[np.mean([gamma * g for g in conts_c]), 0.05], [0.1, 0.5]])
+    edge_head = np.array([[0, -1], [-1, -1]], np.int64)
+    edge_child, edge_next = arr(1, dtype=np.int64), arr(-1, dtype=np.int64)
+    out_r, out_c = np.zeros(2), np.zeros(2)
+    greedy_root_values(2, 2, 0b01, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, out_r, out_c)
+    greedy_r = np.mean([2 + gamma * g for g in [10, 10, 10, 10, 6]])
+    greedy_c = np.mean([gamma * g for g in [0.1, 0.1, 0.1, 0.1, 0.2]])
+    np.testing.assert_allclose(out_r, [greedy_r, 4.0], rtol=1e-12)
+    np.testing.assert_allclose(out_c, [greedy_c, 0.05], rtol=1e-12)
+    # action 1 does not advance the horizon: its continuations are not discounted
+    q_r1 = q_r.copy()
+    q_r1[0, 0] = np.mean([2 + g for g in conts_r])
+    greedy_root_values(2, 2, 0b10, gamma, node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next, out_r, out_c)
+    assert out_r[0] == pytest.approx(np.mean([2 + g for g in [10, 10, 10, 10, 6]]), rel=1e-12)
 
 
 def test_lambda_is_not_updated_where_the_root_has_no_choice():

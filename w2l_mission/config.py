@@ -333,6 +333,8 @@ PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
     "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
     "fix_outside_no_surface": ("(true = no planned fix in a no-surface zone, false = paper)", "switch", {}),
     "expected_cost_budget": ("(true = charge c_hat with the expected cost, false = paper)", "switch", {}),
+    "filter_spread_in_model": ("(true = the search spreads the position as the filter does, false = paper)",
+                               "switch", {}),
 }
 
 

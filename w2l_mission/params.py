@@ -95,6 +95,7 @@ class PlannerParams:
     lambda_init: float = 0.0
     fix_outside_no_surface: int = 1   # 1 = no fix planned where the dead-reckoned position is in a no-surface zone
     expected_cost_budget: int = 1     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
+    filter_spread_in_model: int = 1   # 1 = the search's model spreads the position as the particle filter does
 
 
 # The paper's CC-POMCP ("When to Localize?"): discounted, its constant lambda step, the budget charged with the
@@ -108,6 +109,7 @@ PAPER_CC_POMCP_OVERRIDES = {
     "root_values": "mean",
     "fix_outside_no_surface": 0,
     "expected_cost_budget": 0,
+    "filter_spread_in_model": 0,
 }
 
 PAPER_PLANNER_PARAMS = {
@@ -115,7 +117,7 @@ PAPER_PLANNER_PARAMS = {
     "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, lambda_step="constant",
                            gamma=0.999, kappa=150.0, horizon="steps", mixture_tolerance="ucb", root_values="mean",
                            c_hat=float("inf"),
-                           fix_outside_no_surface=0, expected_cost_budget=0),
+                           fix_outside_no_surface=0, expected_cost_budget=0, filter_spread_in_model=0),
 }
 # The product has no POMCP of its own: the paper's is the unconstrained comparison.
 DEFAULT_PLANNER_PARAMS = {"cc-pomcp": PlannerParams(), "pomcp": PAPER_PLANNER_PARAMS["pomcp"]}

@@ -19,7 +19,7 @@ from w2l_mission.solver.interface import (
 )
 from w2l_mission.solver.search import (
     EXPECTED_COST_SIG, LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB,
-    expected_immediate_cost, search, steps_cap, update_c_hat,
+    expected_immediate_cost, search, steps_cap, ucb_tables, update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
@@ -51,7 +51,7 @@ def check_planner_params(params: PlannerParams, source: str = "planner") -> Plan
         value = getattr(params, name)
         if value not in choices:
             raise bad(name, f"unknown {name.replace('_', ' ')} {value!r}; choose one of {', '.join(choices)}")
-    for name in ("fix_outside_no_surface", "expected_cost_budget"):
+    for name in ("fix_outside_no_surface", "expected_cost_budget", "filter_spread_in_model"):
         value = getattr(params, name)
         if not isinstance(value, (bool, int, np.integer)) or value not in (0, 1):
             raise bad(name, f"must be 0 (the paper's behaviour) or 1, got {value!r}")
@@ -147,6 +147,7 @@ class OnlinePlanner:
         r_range = problem.r_max - problem.r_min
         self.kappa_lambda = float(params.kappa) * problem.c_max / r_range if r_range > 0 else 0.0
         self.schedule = LAMBDA_SCHEDULES[params.lambda_step]
+        self._ucb_tables = ucb_tables(params.simulations)
 
     def decide(self, root_particles: np.ndarray) -> Decision:
         p, pr = self.params, self.problem
@@ -157,7 +158,8 @@ class OnlinePlanner:
             self._step, self._rollout, self._legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
             int(p.simulations), self.depth, float(p.gamma), float(p.kappa), self.kappa_lambda, self.constrained,
             self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu),
-            TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", self._n, self._qr, self._qc, self._se)
+            TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", *self._ucb_tables, self._n, self._qr, self._qc,
+            self._se)
         self.lam = lam
         expected = math.nan
         if self.constrained and p.expected_cost_budget:

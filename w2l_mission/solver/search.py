@@ -3,9 +3,9 @@
 The search knows nothing about the AUV: a problem plugs in through `w2l_mission.solver.interface`.
 
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
-always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C, the sums that
-`greedy_root_values` needs, and the head of a linked list of observation edges (a move has a single edge,
-observation -1; a localize has one edge per observed cell). States are not stored in the nodes: every
+always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
+of a linked list of observation edges (a move has a single edge, observation -1; a localize has one edge per
+observed cell). States are not stored in the nodes: every
 simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
 steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
 while lambda is carried over by the caller.
@@ -32,23 +32,32 @@ def seed_numba(seed: int) -> None:
 
 
 # --- the pieces of docs/DESIGN.md §3 ----------------------------------------------------------------------------
-@njit(cache=True, nogil=True)
-def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa):
+def ucb_tables(simulations: int) -> tuple[np.ndarray, np.ndarray]:
+    """The UCB bonus's two factors for every count a search of `simulations` can reach: sqrt(ln(n + 1)) and
+    1/sqrt(n) (1 at n = 0, never used). Looked up instead of computed, they save a log and two roots per step
+    of the walk, about a tenth of a decision (benchmarks/bench_planner.py)."""
+    n = np.arange(int(simulations) + 2, dtype=np.float64)
+    return np.sqrt(np.log(n + 1.0)), 1.0 / np.sqrt(np.maximum(n, 1.0))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa, sqrt_log, inv_sqrt):
     """In-tree action: argmax Q_R - lam*Q_C + kappa*sqrt(ln(N(h)+1)/N(ha)) over legal actions.
 
     Unvisited legal actions come first (the lowest-numbered one), so a division by N(ha) = 0 never happens.
     Ties go to the lowest action number, which keeps the search deterministic given its random stream.
-    `kappa` is the exploration on the scale of Q_R - lam*Q_C (the search passes kappa + lam*kappa_lambda).
+    `kappa` is the exploration on the scale of Q_R - lam*Q_C (the search passes kappa + lam*kappa_lambda);
+    `sqrt_log`, `inv_sqrt` are `ucb_tables`, long enough for N(h).
     """
     n_actions = n_ha.shape[0]
     for a in range(n_actions):
         if (legal_mask >> a) & 1 and n_ha[a] == 0:
             return a
-    log_n = np.log(n_h + 1.0)
+    bonus = kappa * sqrt_log[n_h]
     best, best_value = -1, -np.inf
     for a in range(n_actions):
         if (legal_mask >> a) & 1:
-            value = q_r[a] - lam * q_c[a] + kappa * np.sqrt(log_n / n_ha[a])
+            value = q_r[a] - lam * q_c[a] + bonus * inv_sqrt[n_ha[a]]
             if value > best_value:
                 best, best_value = a, value
     return best
@@ -227,6 +236,7 @@ SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.float64, 
     types.float64, types.float64, types.float64, types.int64,  # lambda, lambda_max, alpha, lambda schedule
     types.float64, types.float64, types.int64,   # c_hat, nu, mixture tolerance
     types.boolean,                  # root values under the greedy subtree policy (else the running means)
+    types.float64[::1], types.float64[::1],  # ucb_tables(simulations)
     types.int64[::1], types.float64[::1], types.float64[::1], types.float64[::1],  # out: root N(ha), Q_R, Q_C,
 )                                                                                  # std. error of Q_R - lam Q_C
 
@@ -244,48 +254,52 @@ def ucb_widths(n_ha, out, out_cost):
 
 
 @njit(cache=True, nogil=True)
-def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, imm_r, imm_c, tail_r, tail_c,
-                       edge_head, edge_child, edge_next, root_qr, root_qc):
+def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child,
+                       edge_next, root_qr, root_qc):
     """The root's Q_R and Q_C under the policy the search converged to below it, instead of the running means.
 
     A running mean Q(h, a) averages every simulation through (h, a), the exploratory ones deeper in the tree
     included: a subtree that explores a risky action now and then makes a that much costlier than it is when
     played well (with a cost budget, the exploration's risk is what the root's mixture is computed from). Here
-    every node's value is that of its most visited action -- UCT's own choice, less biased upwards than the
-    best-valued one -- and Q(h, a) = (sum of a's immediate rewards + g_a (the continuations of the simulations
-    that ended at (h, a) + sum over children c of N(c) V(c))) / N(h, a), g_a = gamma for a horizon step, else 1.
-    Children are created after their parents, so one pass from the last node back to the root suffices.
+    every node's value V(c) is that of its most visited action -- UCT's own choice, less biased upwards than the
+    best-valued one. N(h, a) Q(h, a) sums a's immediate rewards, plus g_a (g_a = gamma for a horizon step, else
+    1) times the continuations: the leaves of the simulations that ended at (h, a), and for each child c the
+    returns backed up through it, N(c) times its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c).
+    Replacing those by N(c) V(c) gives Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running
+    means are all it needs. Children are created after their parents, so one pass from the last node back to
+    the root suffices.
     """
-    v_r = np.zeros(n_nodes, np.float64)
+    v_r = np.zeros(n_nodes, np.float64)   # V - V_mean, per node
     v_c = np.zeros(n_nodes, np.float64)
-    q_r = np.zeros(n_actions, np.float64)
-    q_c = np.zeros(n_actions, np.float64)
     for node in range(n_nodes - 1, -1, -1):
         if node_n[node] == 0:
             continue
         best, best_n = -1, 0
+        mean_r = mean_c = 0.0
+        best_r = best_c = 0.0
         for a in range(n_actions):
             n = n_ha[node, a]
             if n == 0:
                 continue
-            cont_r = tail_r[node, a]
-            cont_c = tail_c[node, a]
+            shift_r = shift_c = 0.0
             e = edge_head[node, a]
             while e >= 0:
                 child = edge_child[e]
-                cont_r += node_n[child] * v_r[child]
-                cont_c += node_n[child] * v_c[child]
+                shift_r += node_n[child] * v_r[child]
+                shift_c += node_n[child] * v_c[child]
                 e = edge_next[e]
             g = gamma if (horizon_mask >> a) & 1 else 1.0
-            q_r[a] = (imm_r[node, a] + g * cont_r) / n
-            q_c[a] = (imm_c[node, a] + g * cont_c) / n
+            value_r = q_r[node, a] + g * shift_r / n
+            value_c = q_c[node, a] + g * shift_c / n
+            mean_r += n * q_r[node, a]
+            mean_c += n * q_c[node, a]
             if n > best_n:
-                best, best_n = a, n
+                best, best_n, best_r, best_c = a, n, value_r, value_c
             if node == 0:
-                root_qr[a] = q_r[a]
-                root_qc[a] = q_c[a]
-        v_r[node] = q_r[best]
-        v_c[node] = q_c[best]
+                root_qr[a] = value_r
+                root_qc[a] = value_c
+        v_r[node] = best_r - mean_r / node_n[node]
+        v_c[node] = best_c - mean_c / node_n[node]
 
 
 @njit(cache=True)
@@ -298,8 +312,8 @@ def steps_cap(depth):
 
 @njit(SEARCH_SIG, cache=True, nogil=True)
 def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
-           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, out_n, out_qr,
-           out_qc, out_se):
+           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, sqrt_log, inv_sqrt,
+           out_n, out_qr, out_qc, out_se):
     """Plan one real step from the root belief `particles`.
 
     Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
@@ -336,12 +350,6 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     s_cc = np.zeros(n_actions, np.float64)
     no_se = np.zeros(n_actions, np.float64)
     cost_err = np.zeros(n_actions, np.float64)
-    # per (node, action): the sums of the immediate reward and cost, and of the continuation of the simulations
-    # that ended there (a leaf's rollout, 0 at a terminal step or the horizon), for `greedy_root_values`
-    imm_r = np.zeros((max_nodes, n_actions), np.float64)
-    imm_c = np.zeros((max_nodes, n_actions), np.float64)
-    tail_r = np.zeros((max_nodes, n_actions), np.float64)
-    tail_c = np.zeros((max_nodes, n_actions), np.float64)
     state = np.empty(state_dim, STATE_DTYPE)
 
     n_nodes = 1
@@ -363,7 +371,8 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
         leaf_c = 0.0
         explore = kappa + use_lam * kappa_lambda
         while length < max_len:
-            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], use_lam, explore)
+            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], use_lam, explore,
+                           sqrt_log, inv_sqrt)
             r, c, obs, terminal = step(state, a, mi, mf)
             advances = (horizon_mask >> a) & 1
             horizon += advances
@@ -396,18 +405,11 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
             node = child
         g_r = leaf_r
         g_c = leaf_c
-        if greedy:
-            last = length - 1
-            tail_r[path_node[last], path_action[last]] += leaf_r
-            tail_c[path_node[last], path_action[last]] += leaf_c
         for i in range(length - 1, -1, -1):
             g_r = path_r[i] + path_g[i] * g_r
             g_c = path_c[i] + path_g[i] * g_c
             nd = path_node[i]
             a = path_action[i]
-            if greedy:
-                imm_r[nd, a] += path_r[i]
-                imm_c[nd, a] += path_c[i]
             node_n[nd] += 1
             n_ha[nd, a] += 1
             q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]
@@ -427,8 +429,8 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     else:
         root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, use_lam, out_se, cost_err)
     if greedy:
-        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, imm_r, imm_c, tail_r, tail_c,
-                           edge_head, edge_child, edge_next, q_r[0], q_c[0])
+        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child,
+                           edge_next, q_r[0], q_c[0])
     for a in range(n_actions):
         out_n[a] = n_ha[0, a]
         out_qr[a] = q_r[0, a]

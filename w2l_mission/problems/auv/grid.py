@@ -62,8 +62,8 @@ MI_H, MI_W, MI_GOAL_R, MI_GOAL_C = 0, 1, 2, 3
 MI_HEADER = 4
 # mf layout: scalars, then (with MF_TRAFFIC = 1) P(a surfacing fails by traffic) per cell (H*W, row-major)
 (MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS,
- MF_TRAFFIC, MF_NO_REPEAT_FIX) = range(11)
-MF_SIZE = 11
+ MF_TRAFFIC, MF_NO_REPEAT_FIX, MF_FILTER_SPREAD) = range(12)
+MF_SIZE = 12
 STEPS_NB = np.ascontiguousarray(STEPS, dtype=np.int64)  # a small global array, frozen into the code
 
 
@@ -107,7 +107,8 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
     mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal,
                                    planner.r_move, planner.r_localize, planner.r_fail, sigma_cells,
                                    float(planner.fix_outside_no_surface), float(traffic.size > 0),
-                                   float(planner.horizon == "steps")], np.float64),
+                                   float(planner.horizon == "steps"),
+                                   model.reinvigoration if planner.filter_spread_in_model else 0.0], np.float64),
                          traffic])
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
                 planner.r_localize, planner.r_localize + planner.r_fail)
@@ -195,14 +196,28 @@ def localize_available(state, mi, mf):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def transition(state, action, u, z_row, z_col, mi, mf):
+def spread_cell(mi, r, c, k):
+    """The particle filter's reinvigoration of one particle (`grid_belief`): the cell one step in direction k
+    from (r, c) where that is a navigable cell other than the goal, else (r, c) itself."""
+    nr, nc = np.int64(r) + STEPS_NB[k, 0], np.int64(c) + STEPS_NB[k, 1]
+    cls = cell_class(mi, nr, nc)
+    if cls >= 0 and cls != LAND and not (nr == mi[MI_GOAL_R] and nc == mi[MI_GOAL_C]):
+        return nr, nc
+    return np.int64(r), np.int64(c)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def transition(state, action, u, z_row, z_col, mi, mf, spread):
     """One step of the model, mutating `state`; deterministic given the draws.
 
     `u` ~ U[0, 1) picks the motion outcome of a move and whether a fix fails (u >= 1 - p: u = 0, the nominal
     draw, fails only where p = 1), `z_row`, `z_col` ~ N(0, 1) the GPS error of a fix (used only
-    if the GPS noise is set). Returns (reward, cost, observation, terminal, cause); the observation of a
-    localize is the fixed cell as row*W + col, a move observes nothing (-1). Calling it on a terminal state
-    or with move unavailable is the caller's error; it then returns a zero step that changes nothing.
+    if the GPS noise is set). `spread` > 0 (the search's model of the belief, `belief_transition`; 0 for the
+    vehicle and the filter) moves the true cell after a move that goes on as the filter's reinvigoration moves
+    a particle (`spread_cell`), with that probability. Returns (reward, cost, observation, terminal, cause);
+    the observation of a localize is the fixed cell as row*W + col, a move observes nothing (-1). Calling it
+    on a terminal state or with move unavailable is the caller's error; it then returns a zero step that
+    changes nothing.
     """
     if state[STATUS] != ACTIVE:
         return 0.0, 0.0, np.int64(-1), True, CAUSE_NONE
@@ -236,6 +251,20 @@ def transition(state, action, u, z_row, z_col, mi, mf):
             if r == mi[MI_GOAL_R] and c == mi[MI_GOAL_C]:
                 state[STATUS] = GOAL
                 return reward + mf[MF_R_GOAL], 0.0, np.int64(-1), True, CAUSE_NONE
+        if spread > 0.0:
+            # The filter's spread, decided by the same draw: where u lies within its outcome's band is, given
+            # the band, uniform and independent of it; the band's lowest `spread` spreads, the quarter of that
+            # giving the direction. Multiplications only: this is on every move of the search.
+            if cells == 1:
+                low, width = 0.0, mf[MF_P_OK]
+            elif cells == 2:
+                low, width = mf[MF_P_OK], mf[MF_P_OVER]
+            else:
+                low, width = mf[MF_P_OK] + mf[MF_P_OVER], mf[MF_P_UNDER]
+            reach = spread * width
+            offset = u - low
+            if offset < reach:
+                state[TR], state[TC] = spread_cell(mi, state[TR], state[TC], min(np.int64(4.0 * offset / reach), 3))
         return reward, 0.0, np.int64(-1), False, CAUSE_NONE
     # localize
     reward = mf[MF_R_LOC]
@@ -258,21 +287,43 @@ def transition(state, action, u, z_row, z_col, mi, mf):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def sampled_transition(state, action, mi, mf):
-    """`transition` with its draws from numba's stream: the motion outcome always, the GPS error only for
-    a fix with GPS noise set (so a noise-free model draws one number per step)."""
+def drawn_transition(state, action, mi, mf, spread):
+    """`transition` with its draws from numba's stream (see `sampled_transition`). The draws are written out
+    here rather than returned by a helper: a returned tuple of draws cost the compiled step about 9 %."""
     u = np.random.random()
     z_row = z_col = 0.0
     if action == LOCALIZE and mf[MF_GPS_SIGMA] > 0.0:
         z_row = np.random.standard_normal()
         z_col = np.random.standard_normal()
-    return transition(state, action, u, z_row, z_col, mi, mf)
+    return transition(state, action, u, z_row, z_col, mi, mf, spread)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def sampled_transition(state, action, mi, mf):
+    """`transition` with its draws from numba's stream: the motion outcome always, the GPS error only for
+    a fix with GPS noise set (so a noise-free model draws one number per step)."""
+    return drawn_transition(state, action, mi, mf, 0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def belief_transition(state, action, mi, mf):
+    """`sampled_transition` as the belief sees it: after a move the true cell spreads as the particle filter
+    spreads its particles (`transition`'s `spread`), so that the search predicts the risk the belief will show
+    (docs/DESIGN.md §2.1)."""
+    return drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
 
 
 @njit(STEP_SIG, cache=True, nogil=True)
 def auv_step(state, action, mi, mf):
     """The generative model for the search."""
     r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
+    return r, c, o, terminal
+
+
+@njit(STEP_SIG, cache=True, nogil=True)
+def auv_spread_step(state, action, mi, mf):
+    """The generative model for the search, spread as the particle filter spreads (`belief_transition`)."""
+    r, c, o, terminal, cause = belief_transition(state, action, mi, mf)
     return r, c, o, terminal
 
 
@@ -288,9 +339,10 @@ def auv_progress(state, mi, mf):
     return path_position(mi, state[DR], state[DC])
 
 
-@njit(ROLLOUT_SIG, cache=True, nogil=True)
-def auv_rollout(state, steps_left, gamma, mi, mf):
-    """Nominal LLP behaviour: move; localize only when move is unavailable (see the module docstring)."""
+@njit(cache=True, nogil=True, inline="always")
+def nominal_rollout(state, steps_left, gamma, mi, mf, spread):
+    """Nominal LLP behaviour: move; localize only when move is unavailable (see the module docstring).
+    `spread` (a constant of each compiled caller): the moves as `belief_transition` makes them."""
     g_r, g_c, discount = 0.0, 0.0, 1.0
     for _ in range(steps_left):
         if move_available(state, mi):
@@ -299,13 +351,26 @@ def auv_rollout(state, steps_left, gamma, mi, mf):
             action = LOCALIZE
         else:
             break  # stuck (cannot happen with exact fixes: a fix puts the dead-reckoned cell on a route)
-        r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
+        if spread:
+            r, c, o, terminal, cause = belief_transition(state, action, mi, mf)
+        else:
+            r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
         g_r += discount * r
         g_c += discount * c
         discount *= gamma
         if terminal:
             break
     return g_r, g_c
+
+
+@njit(ROLLOUT_SIG, cache=True, nogil=True)
+def auv_rollout(state, steps_left, gamma, mi, mf):
+    return nominal_rollout(state, steps_left, gamma, mi, mf, False)
+
+
+@njit(ROLLOUT_SIG, cache=True, nogil=True)
+def auv_spread_rollout(state, steps_left, gamma, mi, mf):
+    return nominal_rollout(state, steps_left, gamma, mi, mf, True)
 
 
 @njit(LEGAL_SIG, cache=True, nogil=True)
@@ -322,7 +387,7 @@ def auv_legal(state, mi, mf):
 @njit(cache=True, nogil=True)
 def true_step(state, action, draws, mi, mf):
     """The real vehicle's step, with draws [u, z_row, z_col] from its own stream (see `w2l_mission.sim.run`)."""
-    return transition(state, action, draws[0], draws[1], draws[2], mi, mf)
+    return transition(state, action, draws[0], draws[1], draws[2], mi, mf, 0.0)
 
 
 @dataclass(frozen=True)
@@ -393,7 +458,11 @@ class GridModel:
         return self.goal
 
     def problem(self) -> Problem:
-        return Problem(step=auv_step, rollout=auv_rollout, legal=auv_legal, mi=self.mi, mf=self.mf,
+        """The search's problem; where the planner sees the filter's spread (`filter_spread_in_model`), its
+        model steps spread too (separate compiled functions, so that a search without it pays nothing)."""
+        spread = self.mf[MF_FILTER_SPREAD] > 0.0
+        return Problem(step=auv_spread_step if spread else auv_step,
+                       rollout=auv_spread_rollout if spread else auv_rollout, legal=auv_legal, mi=self.mi, mf=self.mf,
                        n_actions=N_ACTIONS, r_min=self.r_min, r_max=self.r_max, horizon_actions=HORIZON_ACTIONS,
                        min_depth=self.min_depth)
 
@@ -501,7 +570,8 @@ def _tie_caches() -> None:
     from w2l_mission._cache import depends_on
 
     depends_on((grid_module, layout_module), cell_class, surfacing_risk, cell_direction, path_position, move_available,
-               localize_available, transition, sampled_transition, true_step)
+               localize_available, transition, drawn_transition, sampled_transition, spread_cell,
+               belief_transition, nominal_rollout, true_step)
 
 
 _tie_caches()

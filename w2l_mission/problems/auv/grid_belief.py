@@ -22,8 +22,8 @@ from numba import njit
 
 from w2l_mission.geo.grid import LAND
 from w2l_mission.problems.auv.grid import (
-    ACTIVE, DC, DR, FAILED, FIXED, GOAL, MI_GOAL_C, MI_GOAL_R, MOVE, STATE_DIM, STATUS, STEPS_NB, TC, TR,
-    cell_class, surfacing_risk, transition,
+    ACTIVE, DC, DR, FAILED, FIXED, GOAL, MOVE, STATE_DIM, STATUS, TC, TR,
+    cell_class, spread_cell, surfacing_risk, transition,
 )
 from w2l_mission.solver.interface import STATE_DTYPE
 
@@ -41,11 +41,7 @@ def _reinvigorate(cells, fraction, mi):
         return
     for i in range(cells.shape[0]):
         if np.random.random() < fraction:
-            k = np.random.randint(4)
-            r, c = cells[i, 0] + STEPS_NB[k, 0], cells[i, 1] + STEPS_NB[k, 1]
-            cls = cell_class(mi, r, c)
-            if cls >= 0 and cls != LAND and not (r == mi[MI_GOAL_R] and c == mi[MI_GOAL_C]):
-                cells[i, 0], cells[i, 1] = r, c
+            cells[i, 0], cells[i, 1] = spread_cell(mi, cells[i, 0], cells[i, 1], np.random.randint(4))
 
 
 @njit(cache=True, nogil=True)
@@ -66,7 +62,7 @@ def belief_move(cells, dr_row, dr_col, mi, mf, reinvigoration):
     for i in range(n):
         state[TR], state[TC], state[DR], state[DC] = cells[i, 0], cells[i, 1], dr_row, dr_col
         state[STATUS], state[FIXED] = ACTIVE, 0
-        transition(state, MOVE, np.random.random(), 0.0, 0.0, mi, mf)
+        transition(state, MOVE, np.random.random(), 0.0, 0.0, mi, mf, 0.0)
         new_dr_row, new_dr_col = np.int64(state[DR]), np.int64(state[DC])
         if state[STATUS] == FAILED:
             failed += 1
