@@ -241,6 +241,22 @@ def test_training_layout():
     assert len(lane_runs(lanes.grid.classes, lanes.path)) == 2
 
 
+def test_harbour_is_a_strait_a_lane_and_a_harbour_entrance():
+    """The held-out map (docs/THRESHOLD.md §4): the path goes through the 2-cell strait, crosses the lane in one
+    go of 4 cells, keeps out of the anchorage and enters the basin through its 3-cell entrance."""
+    harbour = builtin_scenario("harbour")
+    classes, path = harbour.grid.classes, harbour.path
+    assert lane_runs(classes, path) == [4]
+    strait = [(int(r), int(c)) for r, c in path if 8 <= c <= 13]
+    assert len(strait) == 6 and all(14 <= r <= 15 for r, _ in strait)
+    for r, c in strait:   # land one cell off the path, on one side or the other, all through the strait
+        assert classes[r - 1, c] == LAND or classes[r + 1, c] == LAND
+    assert not np.any(classes[path[:, 0], path[:, 1]] == LAND)
+    entrance = [(int(r), int(c)) for r, c in path if 26 <= c <= 27]
+    assert len(entrance) == 2 and all(13 <= r <= 15 for r, _ in entrance)
+    assert tuple(path[-1]) == harbour.goal and classes[harbour.goal] == WATER
+
+
 def test_tunnel_has_twelve_moves_without_surfacing():
     tunnel = builtin_scenario("tunnel")
     classes, path = tunnel.grid.classes, tunnel.path

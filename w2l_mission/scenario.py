@@ -35,6 +35,7 @@ BUILTIN_MISSIONS = {
     "training": "training.toml",
     "training-nolanes": "training-nolanes.toml",
     "tunnel": "tunnel.toml",
+    "harbour": "harbour.toml",
     "stt": "stt.toml",
     "stt-paper": "stt-paper.toml",
     "stt-chart": "stt-chart.toml",

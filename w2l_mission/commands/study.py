@@ -18,6 +18,7 @@ import sys
 
 from w2l_mission.commands._options import whole_number
 from w2l_mission.errors import input_error
+from w2l_mission.sim.configs import STUDY_CONFIGS
 
 
 def _names(values):
@@ -31,9 +32,10 @@ def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("study", help=help_text, description=help_text + ".")
     parser.add_argument("-o", "--output", default=None, metavar="OUTDIR", help="study folder (created; required)")
     parser.add_argument("--envs", nargs="+", default=None, metavar="ENV",
-                        help="environments (default: training training-nolanes tunnel stt)")
+                        help="environments (default: training training-nolanes tunnel stt; any bundled mission by "
+                             "name, e.g. harbour, the held-out map)")
     parser.add_argument("--planners", nargs="+", default=None, metavar="CONFIG",
-                        help="planner configurations (default: the paper's cc-pomcp pomcp m1 m2 m3; "
+                        help=f"planner configurations (default: {' '.join(STUDY_CONFIGS)}; "
                              "--list-planners shows them all)")
     parser.add_argument("--runs", default=None, help="runs per environment and planner (default 100)")
     parser.add_argument("--seed", default=None, help="study seed (default 0); every run's seed derives from it")
