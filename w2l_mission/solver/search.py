@@ -5,10 +5,9 @@ The search knows nothing about the AUV: a problem plugs in through `w2l_mission.
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
 always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
 of a linked list of observation edges (a move has a single edge, observation -1; a localize has one edge per
-observed cell). States are not stored in the nodes: every
-simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
-steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
-while lambda is carried over by the caller.
+observed cell). States are not stored in the nodes: every simulation draws its start state from the root
+particles (POMCP's root sampling) and the belief between real steps is kept by the problem's particle filter
+(docs/DESIGN.md §2), so the tree is rebuilt at every real step while lambda is carried over by the caller.
 
 The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
 root values) are separate compiled functions so that they can be tested against docs/DESIGN.md §3's formulas
@@ -274,7 +273,7 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_
     for node in range(n_nodes - 1, -1, -1):
         if node_n[node] == 0:
             continue
-        best, best_n = -1, 0
+        best_n = 0
         mean_r = mean_c = 0.0
         best_r = best_c = 0.0
         for a in range(n_actions):
@@ -294,7 +293,7 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_
             mean_r += n * q_r[node, a]
             mean_c += n * q_c[node, a]
             if n > best_n:
-                best, best_n, best_r, best_c = a, n, value_r, value_c
+                best_n, best_r, best_c = n, value_r, value_c
             if node == 0:
                 root_qr[a] = value_r
                 root_qc[a] = value_c

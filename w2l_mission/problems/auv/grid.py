@@ -212,7 +212,7 @@ def transition(state, action, u, z_row, z_col, mi, mf, spread):
 
     `u` ~ U[0, 1) picks the motion outcome of a move and whether a fix fails (u >= 1 - p: u = 0, the nominal
     draw, fails only where p = 1), `z_row`, `z_col` ~ N(0, 1) the GPS error of a fix (used only
-    if the GPS noise is set). `spread` > 0 (the search's model of the belief, `belief_transition`; 0 for the
+    if the GPS noise is set). `spread` > 0 (the search's model of the belief, `auv_spread_step`; 0 for the
     vehicle and the filter) moves the true cell after a move that goes on as the filter's reinvigoration moves
     a particle (`spread_cell`), with that probability. Returns (reward, cost, observation, terminal, cause);
     the observation of a localize is the fixed cell as row*W + col, a move observes nothing (-1). Calling it
@@ -305,14 +305,6 @@ def sampled_transition(state, action, mi, mf):
     return drawn_transition(state, action, mi, mf, 0.0)
 
 
-@njit(cache=True, nogil=True, inline="always")
-def belief_transition(state, action, mi, mf):
-    """`sampled_transition` as the belief sees it: after a move the true cell spreads as the particle filter
-    spreads its particles (`transition`'s `spread`), so that the search predicts the risk the belief will show
-    (docs/DESIGN.md §2.1)."""
-    return drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
-
-
 @njit(STEP_SIG, cache=True, nogil=True)
 def auv_step(state, action, mi, mf):
     """The generative model for the search."""
@@ -322,8 +314,10 @@ def auv_step(state, action, mi, mf):
 
 @njit(STEP_SIG, cache=True, nogil=True)
 def auv_spread_step(state, action, mi, mf):
-    """The generative model for the search, spread as the particle filter spreads (`belief_transition`)."""
-    r, c, o, terminal, cause = belief_transition(state, action, mi, mf)
+    """The generative model for the search as the belief sees it: after a move the true cell spreads as the
+    particle filter spreads its particles (`transition`'s `spread`), so that the search predicts the risk the
+    belief will show (docs/DESIGN.md §2.1)."""
+    r, c, o, terminal, cause = drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
     return r, c, o, terminal
 
 
@@ -342,7 +336,7 @@ def auv_progress(state, mi, mf):
 @njit(cache=True, nogil=True, inline="always")
 def nominal_rollout(state, steps_left, gamma, mi, mf, spread):
     """Nominal LLP behaviour: move; localize only when move is unavailable (see the module docstring).
-    `spread` (a constant of each compiled caller): the moves as `belief_transition` makes them."""
+    `spread`: the probability of the filter's spread after a move (`transition`; 0 for the plain model)."""
     g_r, g_c, discount = 0.0, 0.0, 1.0
     for _ in range(steps_left):
         if move_available(state, mi):
@@ -351,10 +345,7 @@ def nominal_rollout(state, steps_left, gamma, mi, mf, spread):
             action = LOCALIZE
         else:
             break  # stuck (cannot happen with exact fixes: a fix puts the dead-reckoned cell on a route)
-        if spread:
-            r, c, o, terminal, cause = belief_transition(state, action, mi, mf)
-        else:
-            r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
+        r, c, o, terminal, cause = drawn_transition(state, action, mi, mf, spread)
         g_r += discount * r
         g_c += discount * c
         discount *= gamma
@@ -365,12 +356,12 @@ def nominal_rollout(state, steps_left, gamma, mi, mf, spread):
 
 @njit(ROLLOUT_SIG, cache=True, nogil=True)
 def auv_rollout(state, steps_left, gamma, mi, mf):
-    return nominal_rollout(state, steps_left, gamma, mi, mf, False)
+    return nominal_rollout(state, steps_left, gamma, mi, mf, 0.0)
 
 
 @njit(ROLLOUT_SIG, cache=True, nogil=True)
 def auv_spread_rollout(state, steps_left, gamma, mi, mf):
-    return nominal_rollout(state, steps_left, gamma, mi, mf, True)
+    return nominal_rollout(state, steps_left, gamma, mi, mf, mf[MF_FILTER_SPREAD])
 
 
 @njit(LEGAL_SIG, cache=True, nogil=True)
@@ -571,7 +562,7 @@ def _tie_caches() -> None:
 
     depends_on((grid_module, layout_module), cell_class, surfacing_risk, cell_direction, path_position, move_available,
                localize_available, transition, drawn_transition, sampled_transition, spread_cell,
-               belief_transition, nominal_rollout, true_step)
+               nominal_rollout, true_step)
 
 
 _tie_caches()
