@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from numba import njit
 
 from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
@@ -13,7 +14,7 @@ from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, draw_from_mixture, greedy_root_values, root_mixture, root_std_errs,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, borrowed, draw_from_mixture, greedy_root_values, root_mixture, root_std_errs,
     seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
 
@@ -29,6 +30,21 @@ def mix(n, q_r, q_c, mask, lam, c_hat, nu, se=None, cost_se=None):
     zeros = np.zeros(len(n))
     return root_mixture(n, q_r, q_c, mask, lam, c_hat, nu, zeros if se is None else se,
                         zeros if cost_se is None else cost_se)
+
+
+# --- the walk's borrowed views ------------------------------------------------------------------------
+@njit
+def _write_through_borrowed(array, value):
+    view = borrowed(array)
+    view[-1, 0] = value
+    return view.shape, view.strides, view[0, 1]
+
+
+def test_a_borrowed_view_is_the_array_itself():
+    owner = np.arange(12.0).reshape(4, 3)
+    shape, strides, first = _write_through_borrowed(owner, -7.0)
+    assert shape == owner.shape and strides == owner.strides and first == 1.0
+    assert owner[-1, 0] == -7.0   # written through the view
 
 
 # --- in-tree UCB --------------------------------------------------------------------------------------

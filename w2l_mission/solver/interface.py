@@ -27,10 +27,12 @@ route a state is (a waypoint index).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numba import types
+from numba.core.errors import NumbaExperimentalFeatureWarning
 
 STATE_DTYPE = np.float64
 STATE_T = types.float64[::1]
@@ -52,6 +54,11 @@ SIM_STEP_T = types.FunctionType(SIM_STEP_SIG)
 PROGRESS_T = types.FunctionType(PROGRESS_SIG)
 
 NO_OBSERVATION = -1
+
+# The function types above are the design (see the module docstring); numba warns that they are experimental
+# whenever it compiles a call that passes them on, which the search does (`search._simulate`).
+warnings.filterwarnings("ignore", message="First-class function type feature is experimental",
+                        category=NumbaExperimentalFeatureWarning)
 
 
 def first_class(dispatcher, signature):

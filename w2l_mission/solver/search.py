@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, ROLLOUT_T, STATE_DTYPE, STEP_T
 
@@ -28,6 +30,25 @@ from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, ROLLOUT_T, STATE_D
 def seed_numba(seed: int) -> None:
     """Seed numba's own random stream (separate from numpy's; one per thread), used by all compiled code."""
     np.random.seed(seed)
+
+
+@intrinsic
+def borrowed(typingctx, array):
+    """A view of `array` (same data, shape and strides) that carries no reference count (a null meminfo), for
+    arrays that something else keeps alive while the view is used: binding it costs no atomic operation."""
+    if not isinstance(array, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        source = context.make_array(array)(context, builder, value=args[0])
+        view = context.make_array(array)(context, builder)
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(view, name, getattr(source, name))
+        return view._getvalue()
+
+    return array(array), codegen
 
 
 # --- the pieces of docs/DESIGN.md §3 ----------------------------------------------------------------------------
@@ -205,6 +226,19 @@ def _find_child(edge_head, edge_obs, edge_child, edge_next, node, action, obs):
 EXPECTED_COST_SIG = types.float64(STEP_T, MI_T, MF_T, types.float64[:, ::1], types.int64)
 
 
+@njit(cache=True, nogil=True)
+def _mean_cost(step, mi, mf, particles, action, state):
+    mi, mf, particles, state = borrowed(mi), borrowed(mf), borrowed(particles), borrowed(state)   # see _simulate
+    n_particles, state_dim = particles.shape
+    total = 0.0
+    for k in range(n_particles):
+        for i in range(state_dim):
+            state[i] = particles[k, i]
+        r, c, obs, terminal = step(state, action, mi, mf)
+        total += c
+    return total / n_particles
+
+
 @njit(EXPECTED_COST_SIG, cache=True, nogil=True)
 def expected_immediate_cost(step, mi, mf, particles, action):
     """C(b, a): the mean immediate cost of `action` over the belief's particles, one model step each.
@@ -213,15 +247,7 @@ def expected_immediate_cost(step, mi, mf, particles, action):
     immediate cost of a real step; for the AUV it is the fraction of particles that fail on it (docs/DESIGN.md §6's
     failed-particle fraction). Draws from numba's stream, so call it only where that is wanted.
     """
-    n_particles, state_dim = particles.shape
-    state = np.empty(state_dim, STATE_DTYPE)
-    total = 0.0
-    for k in range(n_particles):
-        for i in range(state_dim):
-            state[i] = particles[k, i]
-        r, c, obs, terminal = step(state, action, mi, mf)
-        total += c
-    return total / n_particles
+    return _mean_cost(step, mi, mf, particles, action, np.empty(particles.shape[1], STATE_DTYPE))
 
 
 # --- the search -----------------------------------------------------------------------------------------
@@ -309,56 +335,34 @@ def steps_cap(depth):
     return 2 * int(depth) + 1
 
 
-@njit(SEARCH_SIG, cache=True, nogil=True)
-def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
-           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, sqrt_log, inv_sqrt,
-           out_n, out_qr, out_qc, out_se):
-    """Plan one real step from the root belief `particles`.
+@njit(cache=True, nogil=True)
+def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
+              update_lam, lam, lam_max, alpha, schedule, c_hat, sqrt_log, inv_sqrt, node_n, node_legal, n_ha, q_r,
+              q_c, edge_head, edge_obs, edge_child, edge_next, path_node, path_action, path_r, path_c, path_g, s_rr,
+              s_rc, s_cc, no_se, state):
+    """`search`'s simulations on its preallocated tree (node 0, the root, set up); returns (lambda, nodes).
 
-    Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
-    argmax Q_R (returned as a_lo = a_hi = action, p_lo = 1). CC-POMCP updates lambda after every simulation
-    with a~ drawn from the greedy root policy -- only where the root has a choice: with one legal action the
-    constraint cannot change what is played, and lambda would only wind up -- and plays the root mixture.
-
-    The horizon (docs/DESIGN.md §3): a simulation ends after `depth` steps of the actions in `horizon_mask`
-    (for the AUV a move: the horizon is a stretch of route), and the discount acts on those steps only. A step
-    outside the mask (a fix) does not bring the end of the look-ahead closer, so it cannot make the risk ahead
-    look smaller by pushing part of it beyond the horizon or further into the discounted future; a shorter
-    remaining window is never what makes an action look safer. The walk in the tree takes at most
-    `steps_cap(depth)` steps, the rollout then the rest of the horizon.
+    The walk binds its arrays at every step -- the problem's step and default policy take the state and the
+    parameter arrays, the inlined UCB choice takes rows of the tree and the bonus tables -- and numba counts a
+    reference at each binding: an atomic increment and decrement, which made a quarter of a decision (perf on
+    benchmarks/bench_planner.py's ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk
+    uses `borrowed` views, which have no count: the caller holds every array for the length of the call.
     """
+    mi, mf, particles, sqrt_log, inv_sqrt = (borrowed(mi), borrowed(mf), borrowed(particles), borrowed(sqrt_log),
+                                             borrowed(inv_sqrt))
+    node_n, node_legal, n_ha = borrowed(node_n), borrowed(node_legal), borrowed(n_ha)
+    q_r, q_c = borrowed(q_r), borrowed(q_c)
+    edge_head, edge_obs, edge_child, edge_next = (borrowed(edge_head), borrowed(edge_obs), borrowed(edge_child),
+                                                  borrowed(edge_next))
+    path_node, path_action, path_r, path_c, path_g = (borrowed(path_node), borrowed(path_action), borrowed(path_r),
+                                                      borrowed(path_c), borrowed(path_g))
+    s_rr, s_rc, s_cc, no_se, state = borrowed(s_rr), borrowed(s_rc), borrowed(s_cc), borrowed(no_se), borrowed(state)
     n_particles, state_dim = particles.shape
-    max_nodes = simulations + 1
-    max_len = steps_cap(depth)
-    node_n = np.zeros(max_nodes, np.int64)
-    node_legal = np.zeros(max_nodes, np.int64)
-    n_ha = np.zeros((max_nodes, n_actions), np.int64)
-    q_r = np.zeros((max_nodes, n_actions), np.float64)
-    q_c = np.zeros((max_nodes, n_actions), np.float64)
-    edge_head = np.full((max_nodes, n_actions), -1, np.int64)
-    edge_obs = np.empty(max_nodes, np.int64)
-    edge_child = np.empty(max_nodes, np.int64)
-    edge_next = np.empty(max_nodes, np.int64)
-    path_node = np.empty(max_len, np.int64)
-    path_action = np.empty(max_len, np.int64)
-    path_r = np.empty(max_len, np.float64)
-    path_c = np.empty(max_len, np.float64)
-    path_g = np.empty(max_len, np.float64)   # the discount factor applied to what follows the step
-    s_rr = np.zeros(n_actions, np.float64)   # root sums of G_R^2, G_R*G_C, G_C^2 per action
-    s_rc = np.zeros(n_actions, np.float64)
-    s_cc = np.zeros(n_actions, np.float64)
-    no_se = np.zeros(n_actions, np.float64)
-    cost_err = np.zeros(n_actions, np.float64)
-    state = np.empty(state_dim, STATE_DTYPE)
-
+    max_len = path_node.shape[0]
+    n_actions = n_ha.shape[1]
     n_nodes = 1
     n_edges = 0
-    root_state = np.ascontiguousarray(particles[0])
-    node_legal[0] = legal(root_state, mi, mf)
-    root_choice = (node_legal[0] & (node_legal[0] - 1)) != 0   # two or more legal actions
-    use_lam = lam if constrained else 0.0
     n_updates = 0
-
     for _ in range(simulations):
         k = np.random.randint(n_particles)
         for i in range(state_dim):
@@ -368,9 +372,9 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
         horizon = 0
         leaf_r = 0.0
         leaf_c = 0.0
-        explore = kappa + use_lam * kappa_lambda
+        explore = kappa + lam * kappa_lambda
         while length < max_len:
-            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], use_lam, explore,
+            a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], lam, explore,
                            sqrt_log, inv_sqrt)
             r, c, obs, terminal = step(state, a, mi, mf)
             advances = (horizon_mask >> a) & 1
@@ -417,11 +421,66 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
         s_rr[a] += g_r * g_r
         s_rc[a] += g_r * g_c
         s_cc[a] += g_c * g_c
-        if constrained and root_choice:
-            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], use_lam, c_hat, 0.0, no_se, no_se)
+        if update_lam:
+            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], lam, c_hat, 0.0, no_se, no_se)
             a_tilde = draw_from_mixture(lo, hi, p)
             n_updates += 1
-            use_lam = update_lambda(use_lam, q_c[0, a_tilde], c_hat, alpha, lam_max, schedule, n_updates)
+            lam = update_lambda(lam, q_c[0, a_tilde], c_hat, alpha, lam_max, schedule, n_updates)
+    return lam, n_nodes
+
+
+@njit(SEARCH_SIG, cache=True, nogil=True)
+def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
+           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, sqrt_log, inv_sqrt,
+           out_n, out_qr, out_qc, out_se):
+    """Plan one real step from the root belief `particles`.
+
+    Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
+    argmax Q_R (returned as a_lo = a_hi = action, p_lo = 1). CC-POMCP updates lambda after every simulation
+    with a~ drawn from the greedy root policy -- only where the root has a choice: with one legal action the
+    constraint cannot change what is played, and lambda would only wind up -- and plays the root mixture.
+
+    The horizon (docs/DESIGN.md §3): a simulation ends after `depth` steps of the actions in `horizon_mask`
+    (for the AUV a move: the horizon is a stretch of route), and the discount acts on those steps only. A step
+    outside the mask (a fix) does not bring the end of the look-ahead closer, so it cannot make the risk ahead
+    look smaller by pushing part of it beyond the horizon or further into the discounted future; a shorter
+    remaining window is never what makes an action look safer. The walk in the tree takes at most
+    `steps_cap(depth)` steps, the rollout then the rest of the horizon.
+    """
+    n_particles, state_dim = particles.shape
+    max_nodes = simulations + 1
+    max_len = steps_cap(depth)
+    node_n = np.zeros(max_nodes, np.int64)
+    node_legal = np.zeros(max_nodes, np.int64)
+    n_ha = np.zeros((max_nodes, n_actions), np.int64)
+    q_r = np.zeros((max_nodes, n_actions), np.float64)
+    q_c = np.zeros((max_nodes, n_actions), np.float64)
+    edge_head = np.full((max_nodes, n_actions), -1, np.int64)
+    edge_obs = np.empty(max_nodes, np.int64)
+    edge_child = np.empty(max_nodes, np.int64)
+    edge_next = np.empty(max_nodes, np.int64)
+    path_node = np.empty(max_len, np.int64)
+    path_action = np.empty(max_len, np.int64)
+    path_r = np.empty(max_len, np.float64)
+    path_c = np.empty(max_len, np.float64)
+    path_g = np.empty(max_len, np.float64)   # the discount factor applied to what follows the step
+    s_rr = np.zeros(n_actions, np.float64)   # root sums of G_R^2, G_R*G_C, G_C^2 per action
+    s_rc = np.zeros(n_actions, np.float64)
+    s_cc = np.zeros(n_actions, np.float64)
+    no_se = np.zeros(n_actions, np.float64)
+    cost_err = np.zeros(n_actions, np.float64)
+    state = np.empty(state_dim, STATE_DTYPE)
+
+    root_state = np.ascontiguousarray(particles[0])
+    node_legal[0] = legal(root_state, mi, mf)
+    root_choice = (node_legal[0] & (node_legal[0] - 1)) != 0   # two or more legal actions
+    update_lam = constrained and root_choice
+    use_lam = lam if constrained else 0.0
+    use_lam, n_nodes = _simulate(
+        step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
+        update_lam, use_lam, lam_max, alpha, schedule, c_hat, sqrt_log,
+        inv_sqrt, node_n, node_legal, n_ha, q_r, q_c, edge_head, edge_obs, edge_child, edge_next, path_node,
+        path_action, path_r, path_c, path_g, s_rr, s_rc, s_cc, no_se, state)
 
     if tolerance == TOLERANCE_UCB:
         ucb_widths(n_ha[0], out_se, cost_err)
