@@ -257,6 +257,24 @@ def test_harbour_is_a_strait_a_lane_and_a_harbour_entrance():
     assert tuple(path[-1]) == harbour.goal and classes[harbour.goal] == WATER
 
 
+def test_reef_is_an_island_a_lane_a_gap_in_a_reef_and_a_headland():
+    """The held-out map (docs/THRESHOLD.md §4): the path crosses the lane in one go of 3 cells, goes south
+    through the 2-cell gap of the reef that spans the map (land on one side all through it), and passes the
+    headland's tip between it and the map's southern edge."""
+    reef = builtin_scenario("reef")
+    classes, path = reef.grid.classes, reef.path
+    assert lane_runs(classes, path) == [3]
+    assert all((classes[22:24, c] == LAND).all() for c in range(classes.shape[1]) if c not in (31, 32))
+    gap = [(int(r), int(c)) for r, c in path if 22 <= r <= 23]
+    assert len(gap) == 2 and all(c in (31, 32) for _, c in gap)
+    for r, c in gap:
+        assert classes[r, c - 1] == LAND or classes[r, c + 1] == LAND
+    tip = [(int(r), int(c)) for r, c in path if 18 <= c <= 20 and r > 23]
+    assert len(tip) == 3 and all(26 < r < 29 for r, _ in tip)   # below the headland (rows 24-26), off the edge
+    assert not np.any(classes[path[:, 0], path[:, 1]] == LAND)
+    assert tuple(path[-1]) == reef.goal and classes[reef.goal] == WATER
+
+
 def test_tunnel_has_twelve_moves_without_surfacing():
     tunnel = builtin_scenario("tunnel")
     classes, path = tunnel.grid.classes, tunnel.path

@@ -10,7 +10,7 @@ from scipy import stats
 
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import DOWN, LAND, NO_DIRECTION, NO_SURFACE, RIGHT, UP
-from w2l_mission.params import ModelParams, paper_params
+from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv import grid_belief as bel
 from w2l_mission.problems.auv.grid import (
     ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, FAILED, GOAL, LOCALIZE, MOVE,
@@ -126,6 +126,15 @@ def test_move_unavailable_when_dead_reckoning_says_goal_but_vehicle_is_short():
     assert auv_legal(s, m.mi, m.mf) == (1 << MOVE) | (1 << LOCALIZE)
 
 
+def test_a_second_exact_fix_is_not_offered_under_either_horizon():
+    """It leaves the state as it is at the cost of a fix: dominated whatever lambda (grid.py's docstring)."""
+    for params in (P, default_params("cc-pomcp")):
+        m = model_on(*corridor(6), params=params)
+        s = state_at((0, 2))
+        step(m, s, LOCALIZE)
+        assert auv_legal(s, m.mi, m.mf) == 1 << MOVE, params.horizon
+
+
 def test_repeated_fix_stays_available_with_gps_noise():
     m = model_on(*corridor(6), model=ModelParams(gps_noise_m=5.0))
     s = state_at((0, 2))
@@ -220,7 +229,6 @@ def test_the_search_model_spreads_the_position_as_the_filter_does_with_the_same_
     """The product's search sees the filter's reinvigoration (`filter_spread_in_model`): after a move the true
     cell moves one cell, in one of the four directions, with the filter's probability -- decided by the move's
     own draw, so that draw for draw the motion is exactly the plain model's and the spread is independent of it."""
-    from w2l_mission.params import default_params
     from w2l_mission.problems.auv.grid import auv_spread_step
 
     classes, direction = open_area()

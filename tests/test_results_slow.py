@@ -29,9 +29,18 @@ def test_the_published_study_reproduces(tmp_path):
     spec = make_spec(configs=configs, runs=100, seed=0)
     run_study(spec, tmp_path / "study", progress=False, figures=False, log=lambda _: None)
     assert rows(tmp_path / "study" / "summary.csv") == published
-    # The product's CC-POMCP bounds the whole mission: its mean cumulative collision is within the budget in every
-    # environment, and in TUNNEL (9.8 %, docs/RESULTS.md) under the paper's configuration, which exceeds it.
-    collision = {key: float(row["collision_pct_mean"]) for key, row in published.items()}
-    for env in ("training", "training-nolanes", "tunnel", "stt"):
-        assert collision[(env, "cc-pomcp")] <= 10.0
+    # The product's CC-POMCP bounds the whole mission (issue 9): its mean cumulative collision is within the budget
+    # in every environment, and in TUNNEL (9.6 %, docs/RESULTS.md) under the paper's configuration, which exceeds
+    # it; its physical failure rate is under 10 %; and it surfaces less than the paper's configuration in at
+    # least two environments (TRAINING and TUNNEL).
+    envs = ("training", "training-nolanes", "tunnel", "stt")
+    column = {name: {key: float(row[name]) for key, row in published.items()}
+              for name in ("collision_pct_mean", "failure_rate", "localizations_mean")}
+    for env in envs:
+        assert column["collision_pct_mean"][(env, "cc-pomcp")] <= 10.0
+        assert column["failure_rate"][(env, "cc-pomcp")] < 0.10
+    collision = column["collision_pct_mean"]
     assert collision[("tunnel", "cc-pomcp")] < collision[("tunnel", "cc-pomcp-paper")]
+    fewer = [env for env in envs
+             if column["localizations_mean"][(env, "cc-pomcp")] < column["localizations_mean"][(env, "cc-pomcp-paper")]]
+    assert len(fewer) >= 2, fewer

@@ -348,11 +348,13 @@ def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name, 
     assert (d.root_qc < 0.8 ** 2 / 2).all()
 
 
-def test_greedy_root_values_replace_the_subtrees_exploration_by_its_most_visited_action():
+def test_greedy_root_values_replace_the_subtrees_exploration_by_its_best_action_under_lambda():
     """A hand-made tree: root action 0 (a horizon step, gamma = 0.5, immediate reward 2 and cost 0) ran 5
     simulations, 4 of them into child node 1 and 1 ending in a leaf of 6 (cost 0.2); the child played
-    action 0 three times (return 10, cost 0.1) and action 1 once (return 50, cost 0.5). Under the child's most
-    visited action every continuation through it is (10, 0.1); the running means average the 50 in."""
+    action 0 three times (return 10, cost 0.1) and action 1 once (return 50, cost 0.5). Every continuation
+    through the child is replaced by the child's best action under Q_R - lam Q_C: action 1 (50 > 10) with
+    lambda = 0, action 0 (10 - 20 > 50 - 100) with lambda = 200, whatever the visits; the running means
+    average the two."""
     gamma = 0.5
     conts_r, conts_c = [10, 10, 10, 50, 6], [0.1, 0.1, 0.1, 0.5, 0.2]
     node_n = arr(5 + 2, 4, dtype=np.int64)
@@ -362,15 +364,18 @@ def test_greedy_root_values_replace_the_subtrees_exploration_by_its_most_visited
     edge_head = np.array([[0, -1], [-1, -1]], np.int64)
     edge_child, edge_next = arr(1, dtype=np.int64), arr(-1, dtype=np.int64)
     out_r, out_c = np.zeros(2), np.zeros(2)
-    greedy_root_values(2, 2, 0b01, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, out_r, out_c)
-    greedy_r = np.mean([2 + gamma * g for g in [10, 10, 10, 10, 6]])
-    greedy_c = np.mean([gamma * g for g in [0.1, 0.1, 0.1, 0.1, 0.2]])
-    np.testing.assert_allclose(out_r, [greedy_r, 4.0], rtol=1e-12)
-    np.testing.assert_allclose(out_c, [greedy_c, 0.05], rtol=1e-12)
+    for lam, (child_r, child_c) in ((0.0, (50, 0.5)), (200.0, (10, 0.1))):
+        greedy_root_values(2, 2, 0b01, gamma, lam, node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next,
+                           out_r, out_c)
+        greedy_r = np.mean([2 + gamma * g for g in [child_r] * 4 + [6]])
+        greedy_c = np.mean([gamma * g for g in [child_c] * 4 + [0.2]])
+        np.testing.assert_allclose(out_r, [greedy_r, 4.0], rtol=1e-12)
+        np.testing.assert_allclose(out_c, [greedy_c, 0.05], rtol=1e-12)
     # action 1 does not advance the horizon: its continuations are not discounted
     q_r1 = q_r.copy()
     q_r1[0, 0] = np.mean([2 + g for g in conts_r])
-    greedy_root_values(2, 2, 0b10, gamma, node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next, out_r, out_c)
+    greedy_root_values(2, 2, 0b10, gamma, 200.0, node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next, out_r,
+                       out_c)
     assert out_r[0] == pytest.approx(np.mean([2 + g for g in [10, 10, 10, 10, 6]]), rel=1e-12)
 
 
@@ -385,12 +390,11 @@ def test_lambda_is_not_updated_where_the_root_has_no_choice():
     seed_numba(1)
     d = planner.decide(roots)
     assert d.action == LOCALIZE and d.lam == 3.0
-    # with a choice and a budget every action exceeds, lambda climbs
-    planner.c_hat = 0.0
+    # with a choice, the same budget with room to spare brings lambda down
     roots = _roots()
     roots[:100, 0] = 3
     d = planner.decide(roots)
-    assert d.lam > 3.0
+    assert d.lam < 3.0
 
 
 def test_the_horizon_spans_the_routes_longest_stretch_without_a_safe_fix():

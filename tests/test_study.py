@@ -383,7 +383,7 @@ def test_cell_metrics_by_hand():
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--envs", "lagoon"], "--envs: unknown environment 'lagoon'; choose from training, training-nolanes, tunnel, harbour, stt"),
+    (["--envs", "lagoon"], "--envs: unknown environment 'lagoon'; choose from training, training-nolanes, tunnel, harbour, reef, stt"),
     (["--planners", "cc-pomcp,pomdp"], "--planners: unknown planner configuration 'pomdp'; choose from"),
     (["--runs", "0"], "--runs: must be >= 1, got 0"),
     (["--runs", "-3"], "--runs: must be >= 1, got -3"),

@@ -75,9 +75,13 @@ class PlannerParams:
     the whole mission fails (docs/DESIGN.md §3). The paper's configuration is `paper_params`."""
 
     name: str = "cc-pomcp"
-    r_goal: float = 100.0
+    # The paper's rewards (+100 on arrival, -100 on failure, -3 a fix) with the goal's reward moved into the
+    # failure's: with gamma = 1 the same objective over whole missions (the shaping by the potential "an active
+    # vehicle is worth r_goal", Ng, Harada & Russell 1999), but a look-ahead cut short no longer pays only the
+    # runs that arrive within it (docs/DESIGN.md §3).
+    r_goal: float = 0.0
     r_localize: float = -3.0
-    r_fail: float = -100.0
+    r_fail: float = -200.0
     r_move: float = 0.0
     particles: int = 1000
     alpha: float = 1.0                # lambda step size: the harmonic schedule's scale, or the constant step
@@ -101,6 +105,8 @@ class PlannerParams:
 # The paper's CC-POMCP ("When to Localize?"): discounted, its constant lambda step, the budget charged with the
 # cost the vehicle paid; the study's `cc-pomcp-paper` row (docs/THRESHOLD.md says why it misses the threshold).
 PAPER_CC_POMCP_OVERRIDES = {
+    "r_goal": 100.0,
+    "r_fail": -100.0,
     "alpha": 0.001,
     "lambda_step": "constant",
     "gamma": 0.9,
@@ -114,7 +120,7 @@ PAPER_CC_POMCP_OVERRIDES = {
 
 PAPER_PLANNER_PARAMS = {
     "cc-pomcp": PlannerParams(**PAPER_CC_POMCP_OVERRIDES),
-    "pomcp": PlannerParams(name="pomcp", r_localize=-5.0, r_fail=-10.0, alpha=0.0, lambda_step="constant",
+    "pomcp": PlannerParams(name="pomcp", r_goal=100.0, r_localize=-5.0, r_fail=-10.0, alpha=0.0, lambda_step="constant",
                            gamma=0.999, kappa=150.0, horizon="steps", mixture_tolerance="ucb", root_values="mean",
                            c_hat=float("inf"),
                            fix_outside_no_surface=0, expected_cost_budget=0, filter_spread_in_model=0),

@@ -36,6 +36,7 @@ BUILTIN_MISSIONS = {
     "training-nolanes": "training-nolanes.toml",
     "tunnel": "tunnel.toml",
     "harbour": "harbour.toml",
+    "reef": "reef.toml",
     "stt": "stt.toml",
     "stt-paper": "stt-paper.toml",
     "stt-chart": "stt-chart.toml",

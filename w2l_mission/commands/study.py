@@ -33,7 +33,7 @@ def register(subparsers, help_text: str) -> None:
     parser.add_argument("-o", "--output", default=None, metavar="OUTDIR", help="study folder (created; required)")
     parser.add_argument("--envs", nargs="+", default=None, metavar="ENV",
                         help="environments (default: training training-nolanes tunnel stt; any bundled mission by "
-                             "name, e.g. harbour, the held-out map)")
+                             "name, e.g. reef, the held-out map)")
     parser.add_argument("--planners", nargs="+", default=None, metavar="CONFIG",
                         help=f"planner configurations (default: {' '.join(STUDY_CONFIGS)}; "
                              "--list-planners shows them all)")

@@ -279,15 +279,19 @@ def ucb_widths(n_ha, out, out_cost):
 
 
 @njit(cache=True, nogil=True)
-def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child,
-                       edge_next, root_qr, root_qc):
-    """The root's Q_R and Q_C under the policy the search converged to below it, instead of the running means.
+def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_ha, q_r, q_c, edge_head,
+                       edge_child, edge_next, root_qr, root_qc):
+    """The root's Q_R and Q_C under the greedy policy below it, instead of the running means.
 
     A running mean Q(h, a) averages every simulation through (h, a), the exploratory ones deeper in the tree
     included: a subtree that explores a risky action now and then makes a that much costlier than it is when
     played well (with a cost budget, the exploration's risk is what the root's mixture is computed from). Here
-    every node's value V(c) is that of its most visited action -- UCT's own choice, less biased upwards than the
-    best-valued one. N(h, a) Q(h, a) sums a's immediate rewards, plus g_a (g_a = gamma for a horizon step, else
+    every node's value V(c) is that of its best action by the same values, Q_R - lam Q_C (lam the search's
+    final lambda): the Bellman backup of the tree's own estimates. Not its most visited action: with the
+    exploration on the scale of the returns' range, a node's visits stay close to even (the root's are about
+    55/45), so the most visited action is nearly a coin toss between continuations, and a subtree that would
+    surface before the next turn is valued half the time as if it drove on blind -- which makes putting a fix
+    off look worse than taking it now (docs/THRESHOLD.md §4 has the measurements). N(h, a) Q(h, a) sums a's immediate rewards, plus g_a (g_a = gamma for a horizon step, else
     1) times the continuations: the leaves of the simulations that ended at (h, a), and for each child c the
     returns backed up through it, N(c) times its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c).
     Replacing those by N(c) V(c) gives Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running
@@ -318,7 +322,7 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_
             value_c = q_c[node, a] + g * shift_c / n
             mean_r += n * q_r[node, a]
             mean_c += n * q_c[node, a]
-            if n > best_n:
+            if best_n == 0 or value_r - lam * value_c > best_r - lam * best_c:
                 best_n, best_r, best_c = n, value_r, value_c
             if node == 0:
                 root_qr[a] = value_r
@@ -487,8 +491,8 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     else:
         root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, use_lam, out_se, cost_err)
     if greedy:
-        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child,
-                           edge_next, q_r[0], q_c[0])
+        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, use_lam, node_n, n_ha, q_r, q_c, edge_head,
+                           edge_child, edge_next, q_r[0], q_c[0])
     for a in range(n_actions):
         out_n[a] = n_ha[0, a]
         out_qr[a] = q_r[0, a]

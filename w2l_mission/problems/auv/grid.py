@@ -16,13 +16,14 @@ localize: fails with the surfacing's risk at the true cell (`surfacing_risk`): 1
 no-surface), the traffic's p elsewhere (cause traffic, docs/DESIGN.md §2.5), decided by the step's uniform
 draw `u` (a fix has no motion outcome, so the draw the study always made serves, and without traffic the
 draws are the same as before); else the fix (the true cell, plus GPS noise if set)
-becomes the dead-reckoned cell. A second fix straight after one is an action like any other: the search's
-horizon is counted in moves (`problem().horizon_actions`, docs/DESIGN.md §3), so a fix cannot push a risky
-stretch beyond it, and an exact second fix is plainly worth r_localize less than the first. The paper's
-configuration counts its horizon in steps (`horizon = "steps"`): there a fix does push the risk ahead out of the
-look-ahead, and without a rule CC-POMCP at the paper's parameters surfaces on the spot for ever in front of a
-lane (found on ENV-TRAINING), so under that horizon only a second exact fix straight after one is not an
-action (with GPS noise a repeated fix adds information, so it stays). With the planner
+becomes the dead-reckoned cell. A second exact fix straight after one is not an action: it leaves the state
+as it is (the same cells, and the search's horizon, counted in moves, `problem().horizon_actions`, does not
+move) at the cost of r_localize, so for every lambda >= 0 it is worth r_localize less than what follows it, at
+the same cost -- dominated, never the optimum. Offered, it is chosen by estimation noise alone, and under a
+binding budget that noise is multiplied by lambda: on ENV-TUNNEL a third of `cc-pomcp`'s fixes were repeats
+(docs/THRESHOLD.md). Under the paper's horizon in steps the same rule is what keeps CC-POMCP at the paper's
+parameters from surfacing on the spot for ever in front of a lane (a fix there pushes the risk ahead out of the
+look-ahead). With GPS noise a repeated fix adds information, so it stays. With the planner
 parameter `fix_outside_no_surface` = 1 (the default; 0 in the paper's configuration), localize is unavailable
 where the dead-reckoned cell is NO_SURFACE: a no-surface zone is a prohibition on the vehicle's operator, who
 will not plan a surfacing where the vehicle believes it is inside one. (Without the rule the search also
@@ -62,8 +63,8 @@ MI_H, MI_W, MI_GOAL_R, MI_GOAL_C = 0, 1, 2, 3
 MI_HEADER = 4
 # mf layout: scalars, then (with MF_TRAFFIC = 1) P(a surfacing fails by traffic) per cell (H*W, row-major)
 (MF_P_OK, MF_P_OVER, MF_P_UNDER, MF_R_GOAL, MF_R_MOVE, MF_R_LOC, MF_R_FAIL, MF_GPS_SIGMA, MF_FIX_OUTSIDE_NS,
- MF_TRAFFIC, MF_NO_REPEAT_FIX, MF_FILTER_SPREAD) = range(12)
-MF_SIZE = 12
+ MF_TRAFFIC, MF_FILTER_SPREAD) = range(11)
+MF_SIZE = 11
 STEPS_NB = np.ascontiguousarray(STEPS, dtype=np.int64)  # a small global array, frozen into the code
 
 
@@ -107,7 +108,6 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
     mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal,
                                    planner.r_move, planner.r_localize, planner.r_fail, sigma_cells,
                                    float(planner.fix_outside_no_surface), float(traffic.size > 0),
-                                   float(planner.horizon == "steps"),
                                    model.reinvigoration if planner.filter_spread_in_model else 0.0], np.float64),
                          traffic])
     outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
@@ -188,9 +188,9 @@ def move_available(state, mi):
 
 @njit(cache=True, nogil=True, inline="always")
 def localize_available(state, mi, mf):
-    """With `fix_outside_no_surface`, not where the dead-reckoned cell is NO_SURFACE; under a horizon counted
-    in steps (the paper's configuration), not straight after an exact fix (module docstring)."""
-    if mf[MF_NO_REPEAT_FIX] > 0.0 and state[FIXED] == 1 and mf[MF_GPS_SIGMA] <= 0.0:
+    """Not straight after an exact fix (dominated, module docstring); with `fix_outside_no_surface`, not where
+    the dead-reckoned cell is NO_SURFACE."""
+    if state[FIXED] == 1 and mf[MF_GPS_SIGMA] <= 0.0:
         return False
     return not (mf[MF_FIX_OUTSIDE_NS] > 0.0 and cell_class(mi, state[DR], state[DC]) == NO_SURFACE)
 
