@@ -1,7 +1,6 @@
 """The product's CC-POMCP against the paper's configuration (docs/THRESHOLD.md): the parameters that tell them
 apart, the no-fix-in-a-lane rule, the belief's expected immediate cost C(b, a), and the budget charged with it."""
 
-import math
 from dataclasses import replace
 
 import numpy as np
@@ -138,47 +137,42 @@ def test_expected_immediate_cost_is_the_failing_fraction():
     assert (roots[:4, 1] == 3).all() and (roots[4:, 1] == 1).all()
 
 
-def _decision(action, a_lo, a_hi, p_lo, qc, expected):
+def _decision(action, a_lo, a_hi, p_lo, qc):
     return Decision(action=action, a_lo=a_lo, a_hi=a_hi, p_lo=p_lo, lam=0.0, c_hat=0.1, nodes=1,
                     root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=np.asarray(qc, float),
-                    root_se=np.zeros(2), expected_cost=expected)
+                    root_se=np.zeros(2))
 
 
 def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
     problem = lane_corridor(PLUS).problem()
     planner = OnlinePlanner(problem, replace(PLUS, simulations=10))
-    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0], 0.03), 0.0)   # the vehicle paid 0
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)   # the vehicle paid 0
     assert planner.c_hat == pytest.approx((0.10 - 0.03) / 0.97)
     before = planner.c_hat
-    d = _decision(MOVE, LOCALIZE, MOVE, 0.25, [0.3, 0.02], 0.01)
-    planner.observe(d, 0.0)
+    d = _decision(MOVE, LOCALIZE, MOVE, 0.25, [0.3, 0.02])
+    planner.observe(d, 0.0, 0.01)
     assert planner.c_hat == pytest.approx((before - 0.75 * 0.01 - 0.25 * 0.02) / (1.0 * 0.75 * 0.99))
-    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0], 0.5), 0.0)
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0]), 0.0, 0.5)
     assert planner.c_hat == 0.0  # never below 0
+    with pytest.raises(ValueError, match="expected cost"):
+        planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0)   # charged with what, then?
 
 
-def test_paper_budget_ignores_the_expected_cost_and_does_not_compute_it():
+def test_paper_budget_ignores_the_expected_cost():
     m = lane_corridor(replace(PAPER, simulations=50), model=ModelParams())
     planner = OnlinePlanner(m.problem(), replace(PAPER, simulations=50))
-    roots = np.tile(state_at((0, 2), (0, 2)), (20, 1))
-    seed_numba(1)
-    d = planner.decide(roots)
-    assert math.isnan(d.expected_cost)  # no extra draws from the random stream at the paper's parameters
-    d = _decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0], 0.03)
-    planner.observe(d, 0.0)
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)
     assert planner.c_hat == pytest.approx(0.10 / 0.9)
 
 
-def test_planner_computes_the_expected_cost_of_the_played_action():
+def test_planner_computes_the_expected_cost_of_an_action_from_root_particles():
     params = replace(PLUS, simulations=100)
     m = lane_corridor(params)
     planner = OnlinePlanner(m.problem(), params)
     roots = np.tile(state_at((0, 2), (0, 2)), (10, 1))
     roots[:3, 1] = 3
-    seed_numba(2)
-    d = planner.decide(roots)
-    expected = 0.3 if d.action == LOCALIZE else 0.0
-    assert d.expected_cost == pytest.approx(expected)
+    assert planner.expected_cost(roots, LOCALIZE) == pytest.approx(0.3)
+    assert planner.expected_cost(roots, MOVE) == pytest.approx(0.0)
 
 
 # --- whole runs ----------------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, borrowed, draw_from_mixture, greedy_root_values, root_mixture, root_std_errs,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, _child_slot, borrowed, child_table_size, draw_from_mixture, greedy_root_values, root_mixture, root_std_errs,
     seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
 
@@ -45,6 +45,15 @@ def test_a_borrowed_view_is_the_array_itself():
     shape, strides, first = _write_through_borrowed(owner, -7.0)
     assert shape == owner.shape and strides == owner.strides and first == 1.0
     assert owner[-1, 0] == -7.0   # written through the view
+
+
+@pytest.mark.parametrize("max_nodes", [1, 2, 9, 2001, 4096, 10_001])
+def test_the_child_table_is_at_most_half_full_and_its_slots_lie_in_it(max_nodes):
+    size, shift = child_table_size(max_nodes)
+    assert size & (size - 1) == 0 and size >= 2 * max_nodes and 2 ** (64 - shift) == size
+    slots = {_child_slot(key, obs, shift) for key in range(0, 3 * max_nodes, 7) for obs in (-1, 0, 5, 2**40)}
+    assert min(slots) >= 0 and max(slots) < size
+    assert len(slots) > min(size, 3 * max_nodes // 7 * 4) // 4   # spread, not a few slots
 
 
 # --- in-tree UCB --------------------------------------------------------------------------------------

@@ -252,7 +252,7 @@ def replanning_value(cmdp: ReferenceCMDP, c_hat: float, carry) -> tuple[float, f
 def planner_carry(params, cmdp: ReferenceCMDP | None = None):
     """`replanning_value`'s `carry` done by the solver itself: `OnlinePlanner.observe` on a `Decision` that
     holds the exact root values, after a leg that did not fail (cost 0; with `expected_cost_budget` the
-    planner charges the decision's expected cost instead)."""
+    planner charges the leg's expected cost c_t instead)."""
     from dataclasses import replace
 
     from w2l_mission.solver.planner import Decision, OnlinePlanner
@@ -263,8 +263,8 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
         planner = OnlinePlanner(problem, replace(params, c_hat=float(budget)), source="cmdp-reference")
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
-                            np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n), expected_cost=c_t)
-        planner.observe(decision, 0.0)
+                            np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n))
+        planner.observe(decision, 0.0, c_t)
         return planner.c_hat
 
     return carry
@@ -332,7 +332,7 @@ def run_episodes(params, episodes: int, seed: int, particles: int = 2000,
                  cmdp: ReferenceCMDP | None = None) -> EpisodeStats:
     """Seeded runs of `OnlinePlanner(reference_problem(cmdp), params)`: a fresh planner per run (lambda and the
     budget start from params), at each real step `decide` from `particles` copies of the true state (fully
-    observed), the true leg drawn from numpy's stream `seed`, then `observe(decision, cost)`."""
+    observed), the true leg drawn from numpy's stream `seed`, then `observe(decision, cost, C(b, a))`."""
     from w2l_mission.solver.planner import OnlinePlanner
     from w2l_mission.solver.search import seed_numba
 
@@ -348,8 +348,9 @@ def run_episodes(params, episodes: int, seed: int, particles: int = 2000,
         while not terminal:
             t, pos = int(state[T]), int(state[POS])
             d = planner.decide(np.tile(state, (particles, 1)))
+            q = cmdp.q[pos, d.action]   # C(b, a): the state is observed, so the leg's failure probability
             r, c, _, terminal = transition(state, d.action, rng.random(), problem.mi, problem.mf)
-            planner.observe(d, c)
+            planner.observe(d, c, q)
             returns[e] += r
             costs[e] += c
             rows.append((t, pos, d.action, d.mixed, d.p_lo, d.lam, d.c_hat))

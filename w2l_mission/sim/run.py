@@ -179,7 +179,7 @@ def run_model(auv, *, planner: str, params: PlannerParams, seed: int, max_steps:
         if action == LOCALIZE and not terminal:
             auv.belief_fix(belief, state)
         if online:
-            hlp.observe(decision, cost)
+            hlp.observe(decision, cost, fraction)   # the belief's failed fraction is C(b, a)
         else:
             hlp.observe(action)
 

@@ -95,7 +95,6 @@ class Decision:
     root_qr: np.ndarray = field(repr=False)
     root_qc: np.ndarray = field(repr=False)
     root_se: np.ndarray = field(repr=False)   # the mixture's tolerance width per action (a standard error)
-    expected_cost: float = math.nan   # C(b, action), computed only when the budget is charged with it
 
     @property
     def mixed(self) -> bool:
@@ -161,24 +160,32 @@ class OnlinePlanner:
             TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", *self._ucb_tables, self._n, self._qr, self._qc,
             self._se)
         self.lam = lam
-        expected = math.nan
-        if self.constrained and p.expected_cost_budget:
-            expected = float(self._expected_cost(self._step, pr.mi, pr.mf, particles, int(action)))
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                        self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy(), expected)
+                        self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy())
 
-    def observe(self, decision: Decision, cost: float) -> None:
+    def expected_cost(self, root_particles: np.ndarray, action: int) -> float:
+        """C(b, a) from root particles, one model step each (`search.expected_immediate_cost`), for a caller
+        that has no filter of its own to count it (draws from numba's stream)."""
+        particles = np.ascontiguousarray(root_particles, dtype=STATE_DTYPE)
+        return float(self._expected_cost(self._step, self.problem.mi, self.problem.mf, particles, int(action)))
+
+    def observe(self, decision: Decision, cost: float, expected_cost: float = math.nan) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).
 
         `cost` is what the real step cost the vehicle (the paper's c_t). With `expected_cost_budget` the
-        budget is charged with the belief's expected immediate cost C(b, a) of the played action instead
-        (`Decision.expected_cost`, computed from the root particles in `decide`): in the belief MDP that
-        CC-POMCP plans on, that is the step's cost. A vehicle that is still running has always paid c_t = 0,
-        so charging c_t never spends the budget on the risk a surviving run took (docs/THRESHOLD.md).
+        budget is charged with `expected_cost` instead: C(b, a), the belief's expected immediate cost of the
+        played action, which in the belief MDP that CC-POMCP plans on is the step's cost. For the AUV it is
+        the fraction of the belief that fails on the step -- what the particle filter counts as it moves the
+        belief (`sim.run` passes it, the increment of the study's cumulative collision), so no second pass
+        over the particles is made for it; `expected_cost()` computes it where there is no filter. A vehicle
+        that is still running has always paid c_t = 0, so charging c_t never spends the budget on the risk a
+        surviving run took (docs/THRESHOLD.md).
         """
         if not self.constrained:
             return
-        if self.params.expected_cost_budget and not math.isnan(decision.expected_cost):
-            cost = decision.expected_cost
+        if self.params.expected_cost_budget:
+            if math.isnan(expected_cost):
+                raise ValueError("expected_cost_budget: observe() needs the step's expected cost C(b, a)")
+            cost = expected_cost
         self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.gamma), decision.mixed,
                                         decision.p_played, float(decision.root_qc[decision.other])))

@@ -4,10 +4,12 @@ The search knows nothing about the AUV: a problem plugs in through `w2l_mission.
 
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
 always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
-of a linked list of observation edges (a move has a single edge, observation -1; a localize has one edge per
-observed cell). States are not stored in the nodes: every simulation draws its start state from the root
-particles (POMCP's root sampling) and the belief between real steps is kept by the problem's particle filter
-(docs/DESIGN.md §2), so the tree is rebuilt at every real step while lambda is carried over by the caller.
+of a linked list of its children, one per observation (a move has a single child, observation -1; a localize
+one per observed cell), which the root values walk; the walk down the tree finds a child by (node, action,
+observation) in an open-addressing table (`child_table_size`). States are not stored in the nodes: every
+simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
+steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
+while lambda is carried over by the caller.
 
 The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
 root values) are separate compiled functions so that they can be tested against docs/DESIGN.md §3's formulas
@@ -83,7 +85,7 @@ def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa, sqrt_log, inv_sqrt):
     return best
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def root_mixture(n_ha, q_r, q_c, legal_mask, lam, c_hat, nu, std_err, cost_err):
     """CC-POMCP's greedy root policy without exploration: (a_lo, a_hi, p_lo).
 
@@ -152,7 +154,7 @@ def root_std_errs(n_ha, q_r, q_c, s_rr, s_rc, s_cc, lam, out, out_cost):
             out_cost[a] = np.sqrt(var / n)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def draw_from_mixture(a_lo, a_hi, p_lo):
     """Play the root policy. Consumes a random number only for a true mixture (0 < p_lo < 1), so that a
     search whose policy is always deterministic draws exactly what POMCP draws."""
@@ -166,7 +168,7 @@ def draw_from_mixture(a_lo, a_hi, p_lo):
 LAMBDA_CONSTANT, LAMBDA_HARMONIC = 0, 1  # the lambda step schedules (PlannerParams.lambda_step)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def update_lambda(lam, q_c_played, c_hat, alpha, lam_max, schedule, n):
     """One step of lambda after the n-th simulation (n >= 1), clipped to [0, lambda_max].
 
@@ -213,14 +215,24 @@ def update_c_hat(c_hat, c_t, gamma, mixed, p_played, q_c_other):
     return value if value > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True)
-def _find_child(edge_head, edge_obs, edge_child, edge_next, node, action, obs):
-    e = edge_head[node, action]
-    while e >= 0:
-        if edge_obs[e] == obs:
-            return edge_child[e]
-        e = edge_next[e]
-    return -1
+@njit(cache=True)
+def child_table_size(max_nodes):
+    """(size, shift) of the walk's table of children: a power of two at least twice the edges a search can
+    make (one per node but the root), so that it is at most half full, and 64 - log2(size) for `_child_slot`.
+    A child's lookup by a linked list of its siblings cost 6 % of a decision (a localize has one child per
+    observed cell; perf on benchmarks/bench_planner.py)."""
+    size, shift = 16, 60
+    while size < 2 * max_nodes:
+        size, shift = 2 * size, shift - 1
+    return size, shift
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _child_slot(key, obs, shift):
+    """The first slot of (key = node * actions + action, observation) in the table: Fibonacci hashing of both
+    (Knuth's multiplicative hash, the top bits of the 64-bit product)."""
+    mixed = np.uint64(key) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(obs) * np.uint64(0xC2B2AE3D27D4EB4F)
+    return np.int64(mixed >> np.uint64(shift))
 
 
 EXPECTED_COST_SIG = types.float64(STEP_T, MI_T, MF_T, types.float64[:, ::1], types.int64)
@@ -291,10 +303,11 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_h
     exploration on the scale of the returns' range, a node's visits stay close to even (the root's are about
     55/45), so the most visited action is nearly a coin toss between continuations, and a subtree that would
     surface before the next turn is valued half the time as if it drove on blind -- which makes putting a fix
-    off look worse than taking it now (docs/THRESHOLD.md §4 has the measurements). N(h, a) Q(h, a) sums a's immediate rewards, plus g_a (g_a = gamma for a horizon step, else
-    1) times the continuations: the leaves of the simulations that ended at (h, a), and for each child c the
-    returns backed up through it, N(c) times its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c).
-    Replacing those by N(c) V(c) gives Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running
+    off look worse than taking it now (docs/THRESHOLD.md §4 has the measurements). N(h, a) Q(h, a) sums a's
+    immediate rewards, plus g_a (g_a = gamma for a horizon step, else 1) times the continuations: the leaves
+    of the simulations that ended at (h, a), and for each child c the returns backed up through it, N(c) times
+    its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c). Replacing those by N(c) V(c) gives
+    Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running
     means are all it needs. Children are created after their parents, so one pass from the last node back to
     the root suffices.
     """
@@ -342,8 +355,8 @@ def steps_cap(depth):
 @njit(cache=True, nogil=True)
 def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
               update_lam, lam, lam_max, alpha, schedule, c_hat, sqrt_log, inv_sqrt, node_n, node_legal, n_ha, q_r,
-              q_c, edge_head, edge_obs, edge_child, edge_next, path_node, path_action, path_r, path_c, path_g, s_rr,
-              s_rc, s_cc, no_se, state):
+              q_c, edge_head, edge_child, edge_next, child_key, child_obs, child_node, shift, path_node,
+              path_action, path_r, path_c, path_g, s_rr, s_rc, s_cc, no_se, state):
     """`search`'s simulations on its preallocated tree (node 0, the root, set up); returns (lambda, nodes).
 
     The walk binds its arrays at every step -- the problem's step and default policy take the state and the
@@ -356,8 +369,9 @@ def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations
                                              borrowed(inv_sqrt))
     node_n, node_legal, n_ha = borrowed(node_n), borrowed(node_legal), borrowed(n_ha)
     q_r, q_c = borrowed(q_r), borrowed(q_c)
-    edge_head, edge_obs, edge_child, edge_next = (borrowed(edge_head), borrowed(edge_obs), borrowed(edge_child),
-                                                  borrowed(edge_next))
+    edge_head, edge_child, edge_next = borrowed(edge_head), borrowed(edge_child), borrowed(edge_next)
+    child_key, child_obs, child_node = borrowed(child_key), borrowed(child_obs), borrowed(child_node)
+    table_mask = child_key.shape[0] - 1
     path_node, path_action, path_r, path_c, path_g = (borrowed(path_node), borrowed(path_action), borrowed(path_r),
                                                       borrowed(path_c), borrowed(path_g))
     s_rr, s_rc, s_cc, no_se, state = borrowed(s_rr), borrowed(s_rc), borrowed(s_cc), borrowed(no_se), borrowed(state)
@@ -396,13 +410,22 @@ def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations
                 # step outside it must not end early (it would look safer for having looked less far).
                 leaf_r, leaf_c = rollout(state, depth - horizon, gamma, mi, mf)
                 break
-            child = _find_child(edge_head, edge_obs, edge_child, edge_next, node, a, obs)
+            key = node * n_actions + a
+            slot = _child_slot(key, obs, shift)
+            child = -1
+            while child_key[slot] >= 0:
+                if child_key[slot] == key and child_obs[slot] == obs:
+                    child = child_node[slot]
+                    break
+                slot = (slot + 1) & table_mask
             if child < 0:
                 # Expand one node per simulation, then estimate its value by the model's default policy.
                 child = n_nodes
                 n_nodes += 1
                 node_legal[child] = legal(state, mi, mf)
-                edge_obs[n_edges] = obs
+                child_key[slot] = key   # the free slot the probe ended on
+                child_obs[slot] = obs
+                child_node[slot] = child
                 edge_child[n_edges] = child
                 edge_next[n_edges] = edge_head[node, a]
                 edge_head[node, a] = n_edges
@@ -460,7 +483,10 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     q_r = np.zeros((max_nodes, n_actions), np.float64)
     q_c = np.zeros((max_nodes, n_actions), np.float64)
     edge_head = np.full((max_nodes, n_actions), -1, np.int64)
-    edge_obs = np.empty(max_nodes, np.int64)
+    table_size, shift = child_table_size(max_nodes)
+    child_key = np.full(table_size, -1, np.int64)
+    child_obs = np.empty(table_size, np.int64)
+    child_node = np.empty(table_size, np.int64)
     edge_child = np.empty(max_nodes, np.int64)
     edge_next = np.empty(max_nodes, np.int64)
     path_node = np.empty(max_len, np.int64)
@@ -482,9 +508,9 @@ def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, sim
     use_lam = lam if constrained else 0.0
     use_lam, n_nodes = _simulate(
         step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
-        update_lam, use_lam, lam_max, alpha, schedule, c_hat, sqrt_log,
-        inv_sqrt, node_n, node_legal, n_ha, q_r, q_c, edge_head, edge_obs, edge_child, edge_next, path_node,
-        path_action, path_r, path_c, path_g, s_rr, s_rc, s_cc, no_se, state)
+        update_lam, use_lam, lam_max, alpha, schedule, c_hat, sqrt_log, inv_sqrt, node_n, node_legal, n_ha, q_r, q_c,
+        edge_head, edge_child, edge_next, child_key, child_obs, child_node, shift, path_node, path_action, path_r,
+        path_c, path_g, s_rr, s_rc, s_cc, no_se, state)
 
     if tolerance == TOLERANCE_UCB:
         ucb_widths(n_ha[0], out_se, cost_err)
