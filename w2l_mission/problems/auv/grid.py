@@ -20,7 +20,7 @@ becomes the dead-reckoned cell. A second exact fix straight after one is not an 
 as it is (the same cells, and the search's horizon, counted in moves, `problem().horizon_actions`, does not
 move) at the cost of r_localize, so for every lambda >= 0 it is worth r_localize less than what follows it, at
 the same cost -- dominated, never the optimum. Offered, it is chosen by estimation noise alone, and under a
-binding budget that noise is multiplied by lambda: on ENV-TUNNEL a third of `cc-pomcp`'s fixes were repeats
+binding budget that noise is multiplied by lambda: on ENV-TUNNEL two fifths of `cc-pomcp`'s fixes were repeats
 (docs/THRESHOLD.md). Under the paper's horizon in steps the same rule is what keeps CC-POMCP at the paper's
 parameters from surfacing on the spot for ever in front of a lane (a fix there pushes the risk ahead out of the
 look-ahead). With GPS noise a repeated fix adds information, so it stays. With the planner
