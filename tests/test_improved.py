@@ -10,10 +10,10 @@ from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT
 from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import (
-    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, auv_step, build_model, initial_state,
+    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, build_model, initial_state,
 )
 from w2l_mission.solver.planner import Decision, OnlinePlanner, check_planner_params
-from w2l_mission.solver.search import expected_immediate_cost, seed_numba
+from w2l_mission.solver.search import seed_numba
 from w2l_mission.sim.run import run_once
 
 PAPER = paper_params("cc-pomcp")
@@ -118,23 +118,22 @@ def test_planner_with_the_rule_never_plans_a_fix_in_a_lane():
 
 
 # --- C(b, a) and the budget ----------------------------------------------------------------------------
-def test_expected_immediate_cost_is_the_failing_fraction():
+def test_the_budgets_charge_is_the_failing_fraction_the_filter_counts():
+    """C(b, a) as `sim.run` charges it: the fraction of the belief's particles that fail on the step, which the
+    particle filter counts as it moves the belief or is asked what a surfacing would lose."""
     m = lane_corridor()
-    roots = np.tile(state_at((0, 2), (0, 2)), (10, 1))
-    roots[:3, 1] = 3  # 3 of 10 particles in the lane: a fix there loses them
-    seed_numba(0)
-    assert expected_immediate_cost(auv_step, m.mi, m.mf, roots, LOCALIZE) == pytest.approx(0.3)
+    belief = np.array([[0, 3]] * 3 + [[0, 2]] * 7, np.int64)   # 3 of 10 in the lane: a fix there loses them
+    assert m.fix_risk(belief, state_at((0, 2), (0, 2))) == pytest.approx(0.3)
     # exact motion, a wall one cell ahead of 4 of 10 particles: a move grounds exactly those
     classes = np.zeros((1, 6), np.int8)
     classes[0, 4] = LAND
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[0, 4:] = NO_DIRECTION
     wall = build_model(classes, direction, (0, 5), EXACT, PAPER)
-    roots = np.tile(state_at((0, 1), (0, 1)), (10, 1))
-    roots[:4, 1] = 3
-    assert expected_immediate_cost(auv_step, wall.mi, wall.mf, roots, MOVE) == pytest.approx(0.4)
-    # the particles themselves are not touched
-    assert (roots[:4, 1] == 3).all() and (roots[4:, 1] == 1).all()
+    belief = np.array([[0, 3]] * 4 + [[0, 1]] * 6, np.int64)
+    seed_numba(0)
+    failed, _reached, _deprived = wall.belief_move(belief, state_at((0, 1), (0, 1)))
+    assert failed == 4
 
 
 def _decision(action, a_lo, a_hi, p_lo, qc):
@@ -165,16 +164,6 @@ def test_paper_budget_ignores_the_expected_cost():
     assert planner.c_hat == pytest.approx(0.10 / 0.9)
 
 
-def test_planner_computes_the_expected_cost_of_an_action_from_root_particles():
-    params = replace(PLUS, simulations=100)
-    m = lane_corridor(params)
-    planner = OnlinePlanner(m.problem(), params)
-    roots = np.tile(state_at((0, 2), (0, 2)), (10, 1))
-    roots[:3, 1] = 3
-    assert planner.expected_cost(roots, LOCALIZE) == pytest.approx(0.3)
-    assert planner.expected_cost(roots, MOVE) == pytest.approx(0.0)
-
-
 # --- whole runs ----------------------------------------------------------------------------------------
 def test_paper_budget_divides_by_gamma_and_the_products_spends_the_expected_cost(lanes_grid):
     classes, path, direction = lanes_grid
@@ -201,7 +190,10 @@ def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lan
         for t, action in enumerate(rec.actions):
             if action == "localize":
                 assert classes[tuple(rec.dr_cells[t])] != NO_SURFACE
-        # gamma = 1 and deterministic play: the budget only ever goes down, by the belief's expected cost
+        # gamma = 1 and deterministic play: the budget only ever goes down, by the belief's failed fraction
         for t in range(1, rec.steps):
             if rec.p_lo[t - 1] in (0.0, 1.0):
                 assert rec.c_hat[t] <= rec.c_hat[t - 1] + 1e-12
+                f = rec.failed_fraction[t - 1]
+                expected = 0.0 if f >= 1.0 else max(0.0, (rec.c_hat[t - 1] - f) / (1.0 - f))
+                assert rec.c_hat[t] == pytest.approx(expected, abs=1e-12)

@@ -18,8 +18,8 @@ from w2l_mission.solver.interface import (
     LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Problem, entry_point, first_class,
 )
 from w2l_mission.solver.search import (
-    EXPECTED_COST_SIG, LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB,
-    expected_immediate_cost, search, steps_cap, ucb_tables, update_c_hat,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB, search, steps_cap, ucb_tables,
+    update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
@@ -132,12 +132,11 @@ class OnlinePlanner:
         self._qr = np.zeros(problem.n_actions, np.float64)
         self._qc = np.zeros(problem.n_actions, np.float64)
         self._se = np.zeros(problem.n_actions, np.float64)
-        # Resolved once: the problem's functions as first-class values, the compiled search and C(b, a).
+        # Resolved once: the problem's functions as first-class values, and the compiled search.
         self._step = first_class(problem.step, STEP_SIG)
         self._rollout = first_class(problem.rollout, ROLLOUT_SIG)
         self._legal = first_class(problem.legal, LEGAL_SIG)
         self._search = entry_point(search, SEARCH_SIG)
-        self._expected_cost = entry_point(expected_immediate_cost, EXPECTED_COST_SIG)
         every_action = (1 << problem.n_actions) - 1
         self.horizon_mask = (int(problem.horizon_actions) if params.horizon == "moves" and problem.horizon_actions >= 0
                              else every_action)
@@ -163,12 +162,6 @@ class OnlinePlanner:
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
                         self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy())
 
-    def expected_cost(self, root_particles: np.ndarray, action: int) -> float:
-        """C(b, a) from root particles, one model step each (`search.expected_immediate_cost`), for a caller
-        that has no filter of its own to count it (draws from numba's stream)."""
-        particles = np.ascontiguousarray(root_particles, dtype=STATE_DTYPE)
-        return float(self._expected_cost(self._step, self.problem.mi, self.problem.mf, particles, int(action)))
-
     def observe(self, decision: Decision, cost: float, expected_cost: float = math.nan) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).
 
@@ -177,7 +170,8 @@ class OnlinePlanner:
         played action, which in the belief MDP that CC-POMCP plans on is the step's cost. For the AUV it is
         the fraction of the belief that fails on the step -- what the particle filter counts as it moves the
         belief (`sim.run` passes it, the increment of the study's cumulative collision), so no second pass
-        over the particles is made for it; `expected_cost()` computes it where there is no filter. A vehicle
+        over the particles is made for it; with the state observed it is the step's failure probability
+        (`problems.cmdp_reference`). A vehicle
         that is still running has always paid c_t = 0, so charging c_t never spends the budget on the risk a
         surviving run took (docs/THRESHOLD.md).
         """

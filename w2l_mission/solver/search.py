@@ -14,8 +14,6 @@ while lambda is carried over by the caller.
 The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
 root values) are separate compiled functions so that they can be tested against docs/DESIGN.md §3's formulas
 on hand-made statistics.
-`expected_immediate_cost` gives the belief's immediate cost C(b, a) of a real step, for a planner that
-charges its budget with it (`PlannerParams.expected_cost_budget`, docs/THRESHOLD.md).
 """
 
 from __future__ import annotations
@@ -235,33 +233,6 @@ def _child_slot(key, obs, shift):
     return np.int64(mixed >> np.uint64(shift))
 
 
-EXPECTED_COST_SIG = types.float64(STEP_T, MI_T, MF_T, types.float64[:, ::1], types.int64)
-
-
-@njit(cache=True, nogil=True)
-def _mean_cost(step, mi, mf, particles, action, state):
-    mi, mf, particles, state = borrowed(mi), borrowed(mf), borrowed(particles), borrowed(state)   # see _simulate
-    n_particles, state_dim = particles.shape
-    total = 0.0
-    for k in range(n_particles):
-        for i in range(state_dim):
-            state[i] = particles[k, i]
-        r, c, obs, terminal = step(state, action, mi, mf)
-        total += c
-    return total / n_particles
-
-
-@njit(EXPECTED_COST_SIG, cache=True, nogil=True)
-def expected_immediate_cost(step, mi, mf, particles, action):
-    """C(b, a): the mean immediate cost of `action` over the belief's particles, one model step each.
-
-    In the belief MDP on which CC-POMCP plans, this -- not the cost the real system happened to pay -- is the
-    immediate cost of a real step; for the AUV it is the fraction of particles that fail on it (docs/DESIGN.md §6's
-    failed-particle fraction). Draws from numba's stream, so call it only where that is wanted.
-    """
-    return _mean_cost(step, mi, mf, particles, action, np.empty(particles.shape[1], STATE_DTYPE))
-
-
 # --- the search -----------------------------------------------------------------------------------------
 SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.float64, types.float64, types.int64))(
     STEP_T, ROLLOUT_T, LEGAL_T, MI_T, MF_T,
@@ -307,16 +278,15 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_h
     immediate rewards, plus g_a (g_a = gamma for a horizon step, else 1) times the continuations: the leaves
     of the simulations that ended at (h, a), and for each child c the returns backed up through it, N(c) times
     its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c). Replacing those by N(c) V(c) gives
-    Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running
-    means are all it needs. Children are created after their parents, so one pass from the last node back to
-    the root suffices.
+    Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running means are all it needs. Children are
+    created after their parents, so one pass from the last node back to the root suffices.
     """
     v_r = np.zeros(n_nodes, np.float64)   # V - V_mean, per node
     v_c = np.zeros(n_nodes, np.float64)
     for node in range(n_nodes - 1, -1, -1):
         if node_n[node] == 0:
             continue
-        best_n = 0
+        best_value = -np.inf   # of Q_R - lam Q_C, over the node's visited actions
         mean_r = mean_c = 0.0
         best_r = best_c = 0.0
         for a in range(n_actions):
@@ -335,8 +305,8 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_h
             value_c = q_c[node, a] + g * shift_c / n
             mean_r += n * q_r[node, a]
             mean_c += n * q_c[node, a]
-            if best_n == 0 or value_r - lam * value_c > best_r - lam * best_c:
-                best_n, best_r, best_c = n, value_r, value_c
+            if value_r - lam * value_c > best_value:
+                best_value, best_r, best_c = value_r - lam * value_c, value_r, value_c
             if node == 0:
                 root_qr[a] = value_r
                 root_qc[a] = value_c
