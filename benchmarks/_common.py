@@ -28,7 +28,7 @@ def generative_floor(scenario, simulations: int = 2000, depth: int = 8, repeat: 
 
     from w2l_mission.params import default_params
     from w2l_mission.problems.auv import build_auv_model
-    from w2l_mission.problems.auv.grid import sampled_transition
+    from w2l_mission.problems.auv.grid.kernels import sampled_transition
 
     @njit(cache=False)
     def rollouts(start, mi, mf, simulations, depth):

@@ -9,9 +9,9 @@ import pytest
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT
 from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, default_params, paper_params
-from w2l_mission.problems.auv.grid import (
-    LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, build_model, initial_state,
-)
+from w2l_mission.problems.auv.grid.builder import build_grid_model
+from w2l_mission.problems.auv.grid.kernels import MF_FIX_OUTSIDE_NS, auv_legal, initial_state
+from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
 from w2l_mission.solver.planner import Decision, OnlinePlanner, check_planner_params
 from w2l_mission.solver.search import seed_numba
 from w2l_mission.sim.run import run_once
@@ -27,7 +27,7 @@ def lane_corridor(params=PAPER, model=EXACT):
     classes[0, 3:5] = NO_SURFACE
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[0, -1] = NO_DIRECTION
-    return build_model(classes, direction, (0, 7), model, params)
+    return build_grid_model(classes, direction, (0, 7), model, params)
 
 
 def state_at(true_cell, dr_cell, fixed=0):
@@ -103,7 +103,7 @@ def test_rule_never_leaves_no_action():
     classes[0, 3] = NO_SURFACE
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[0, -1] = NO_DIRECTION
-    m = build_model(classes, direction, (0, 3), EXACT, PLUS)
+    m = build_grid_model(classes, direction, (0, 3), EXACT, PLUS)
     assert auv_legal(state_at((0, 2), (0, 3)), m.mi, m.mf) == 1 << LOCALIZE
 
 
@@ -129,7 +129,7 @@ def test_the_budgets_charge_is_the_failing_fraction_the_filter_counts():
     classes[0, 4] = LAND
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[0, 4:] = NO_DIRECTION
-    wall = build_model(classes, direction, (0, 5), EXACT, PAPER)
+    wall = build_grid_model(classes, direction, (0, 5), EXACT, PAPER)
     belief = np.array([[0, 3]] * 4 + [[0, 1]] * 6, np.int64)
     seed_numba(0)
     failed, _reached, _deprived = wall.belief_move(belief, state_at((0, 1), (0, 1)))

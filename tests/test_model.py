@@ -11,10 +11,11 @@ from scipy import stats
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import DOWN, LAND, NO_DIRECTION, NO_SURFACE, RIGHT, UP
 from w2l_mission.params import ModelParams, default_params, paper_params
-from w2l_mission.problems.auv import grid_belief as bel
-from w2l_mission.problems.auv.grid import (
+from w2l_mission.problems.auv.grid import belief as bel
+from w2l_mission.problems.auv.grid.builder import build_grid_model
+from w2l_mission.problems.auv.grid.kernels import auv_legal, auv_rollout, auv_step, initial_state, true_step
+from w2l_mission.problems.auv.layout import (
     ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, FAILED, GOAL, LOCALIZE, MOVE,
-    auv_legal, auv_rollout, auv_step, build_model, initial_state, true_step,
 )
 from w2l_mission.solver.search import seed_numba
 
@@ -35,7 +36,7 @@ def corridor(length=12, row_classes=None):
 
 def model_on(classes, direction, goal=None, model=M, params=P):
     goal = goal if goal is not None else (0, classes.shape[1] - 1)
-    return build_model(classes, direction, goal, model, params)
+    return build_grid_model(classes, direction, goal, model, params)
 
 
 def step(m, state, action, u=U_ONE):
@@ -229,7 +230,7 @@ def test_the_search_model_spreads_the_position_as_the_filter_does_with_the_same_
     """The product's search sees the filter's reinvigoration (`filter_spread_in_model`): after a move the true
     cell moves one cell, in one of the four directions, with the filter's probability -- decided by the move's
     own draw, so that draw for draw the motion is exactly the plain model's and the spread is independent of it."""
-    from w2l_mission.problems.auv.grid import auv_spread_step
+    from w2l_mission.problems.auv.grid.kernels import auv_spread_step
 
     classes, direction = open_area()
     model = ModelParams(reinvigoration=0.2)
@@ -263,7 +264,7 @@ def test_the_search_model_spreads_the_position_as_the_filter_does_with_the_same_
 
 
 def test_the_spread_keeps_off_land_and_the_goal():
-    from w2l_mission.problems.auv.grid import spread_cell
+    from w2l_mission.problems.auv.grid.kernels import spread_cell
 
     classes, direction = corridor(row_classes=[0, 0, LAND, 0, 0])
     m = model_on(classes, direction, goal=(0, 4))
@@ -296,7 +297,7 @@ def test_particles_reaching_the_goal_are_not_counted_as_all_failed():
     classes[0, 3] = LAND
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[1, 3] = NO_DIRECTION
-    sure = build_model(classes, direction, (1, 3), ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0), P)
+    sure = build_grid_model(classes, direction, (1, 3), ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0), P)
     cells = np.array([[0, 2]] * 50 + [[1, 2]] * 50, np.int64)
     failed, reached, deprived = bel.belief_move(cells, 1, 1, sure.mi, sure.mf, 0.0)
     assert (failed, reached, deprived) == (50, 50, False)
@@ -309,7 +310,7 @@ def test_a_noisy_fix_never_puts_the_dead_reckoned_cell_on_land():
     classes[4, :] = 0
     direction = np.full(classes.shape, NO_DIRECTION, np.int8)
     direction[4, :-1] = RIGHT
-    noisy = build_model(classes, direction, (4, 8), ModelParams(gps_noise_m=3.0), P)
+    noisy = build_grid_model(classes, direction, (4, 8), ModelParams(gps_noise_m=3.0), P)
     rng = np.random.default_rng(0)
     for _ in range(500):
         s = state_at((4, 3))

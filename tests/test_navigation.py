@@ -21,7 +21,7 @@ from w2l_mission.plan.pipeline import make_plan
 from w2l_mission.plan.report import predicted_agrees
 from w2l_mission.plan.schedule import estimate_risk
 from w2l_mission.problems.auv import build_auv_model
-from w2l_mission.problems.auv.metric import MetricModel
+from w2l_mission.problems.auv.metric.model import MetricModel
 from w2l_mission.scenario import build_scenario, builtin_scenario, scenario_from_grid
 
 REPO = Path(__file__).resolve().parent.parent

@@ -18,10 +18,10 @@ from w2l_mission.plan.pipeline import make_plan
 from w2l_mission.plan.schedule import estimate_risk
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, GOAL, LOCALIZE, MOVE, STATUS, TC, TR
-from w2l_mission.problems.auv.metric import (
+from w2l_mission.problems.auv.metric.kernels import (
     CUR_E, CUR_N, ERROR_SCALE, RATE_ALONG, RATE_CROSS, SCALED_STATE_DIM, STATE_DIM,
 )
-from w2l_mission.problems.auv.navigator import EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of
+from w2l_mission.problems.auv.metric.navigator import EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of
 from w2l_mission.scenario import scenario_from_grid
 
 from test_navigation import every_metres, refused_in_one_line, stt_at, write_mission

@@ -10,7 +10,7 @@ from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import ModelParams, paper_params
 from w2l_mission.plan.schedule import clopper_pearson, estimate_risk
-from w2l_mission.problems.auv.grid import build_model
+from w2l_mission.problems.auv.grid.builder import build_grid_model
 
 
 def corner_grid():
@@ -82,7 +82,7 @@ def test_monte_carlo_risk_agrees_with_the_exact_failure_probability(schedule):
     grid, path, direction = corner_grid()
     exact_fail, exact_goal = exact_failure_probability(grid.classes, path, direction, schedule)
     assert exact_fail + exact_goal == pytest.approx(1.0, abs=1e-9)
-    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
+    auv = build_grid_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
     runs = 20_000
     risk = estimate_risk(auv, len(path), policy="test", schedule=schedule, runs=runs, seed=7)
     # Four binomial standard errors: a false alarm about once in 16,000 runs of this test.
@@ -98,7 +98,7 @@ def test_monte_carlo_risk_agrees_with_the_exact_failure_probability(schedule):
 def test_surfacing_in_a_lane_is_counted_as_its_own_cause():
     grid, path, direction = corner_grid()
     lane_index = [i for i, c in enumerate(path.tolist()) if grid.classes[tuple(c)] == NO_SURFACE][0]
-    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
+    auv = build_grid_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
     risk = estimate_risk(auv, len(path), policy="lane", schedule=[lane_index], runs=2000, seed=1)
     # The lane is waypoint 3: the vehicle surfaces after three moves, and is really in the lane when those
     # moves add up to three cells: 0.94^3 (1+1+1) + 6 * 0.94 * 0.03 * 0.03 (0+1+2 in any order) = 0.8357.
@@ -109,7 +109,7 @@ def test_surfacing_in_a_lane_is_counted_as_its_own_cause():
 
 def test_same_seed_same_estimate_and_every_k_policy_surfaces_more_often():
     grid, path, direction = corner_grid()
-    auv = build_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
+    auv = build_grid_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"), path=path)
     a = estimate_risk(auv, len(path), policy="m1", every_k=1, runs=500, seed=3)
     b = estimate_risk(auv, len(path), policy="m1", every_k=1, runs=500, seed=3)
     assert a.to_json() == b.to_json()
@@ -134,7 +134,7 @@ def test_a_run_flying_a_fixed_schedule_fails_as_the_schedules_simulator_says():
 
     grid, path, direction = corner_grid()
     params = paper_params("cc-pomcp")
-    auv = build_model(grid.classes, direction, path[-1], ModelParams(), params, path=path)
+    auv = build_grid_model(grid.classes, direction, path[-1], ModelParams(), params, path=path)
     schedule = [2, 6]
     runs = 600
     params = replace(params, particles=50)   # the belief is carried but not asked here

@@ -11,7 +11,9 @@ from numba import njit
 from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import ModelParams, default_params, paper_params
-from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
+from w2l_mission.problems.auv.grid.builder import build_grid_model
+from w2l_mission.problems.auv.grid.kernels import STATE_DIM, initial_state
+from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
     LAMBDA_CONSTANT, LAMBDA_HARMONIC, _child_slot, borrowed, bracket_multiplier, child_table_size, draw_from_mixture,
@@ -337,7 +339,7 @@ def _small_model(params=None):
     grid = GridMap.synthetic(classes)
     path = astar_path(grid, (2, 0), (2, 13))
     direction = direction_field(classes, path)
-    return build_model(classes, direction, tuple(path[-1]), ModelParams(), params or paper_params("cc-pomcp"))
+    return build_grid_model(classes, direction, tuple(path[-1]), ModelParams(), params or paper_params("cc-pomcp"))
 
 
 def _roots(cell=(2, 5), n=200):
@@ -418,7 +420,7 @@ def _wall_corridor(params):
     direction = np.full(classes.shape, RIGHT, np.int8)
     direction[0, 4:] = NO_DIRECTION
     exact = ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0, reinvigoration=0.0)
-    return build_model(classes, direction, (0, 5), exact, params)
+    return build_grid_model(classes, direction, (0, 5), exact, params)
 
 
 @pytest.mark.parametrize("root_values", ["mean", "greedy"])

@@ -19,7 +19,7 @@ from w2l_mission.geo.traffic import (
 from w2l_mission.params import ModelParams, NavigationParams, paper_params
 from w2l_mission.plan.schedule import estimate_risk
 from w2l_mission.problems.auv import build_auv_model
-from w2l_mission.problems.auv.metric import MI_OFF_TRAFFIC
+from w2l_mission.problems.auv.metric.kernels import MI_OFF_TRAFFIC
 from w2l_mission.scenario import load_scenario, scenario_from_grid
 
 REPO = Path(__file__).resolve().parent.parent

@@ -35,13 +35,13 @@ from w2l_mission.errors import (
     not_a_regular_file,
 )
 from w2l_mission.geo.s57 import DEFAULT_CLASS_ROLES, ROLES, object_class_codes
+from w2l_mission.model_registry import MODELS
 from w2l_mission.params import (
     ERROR_SPECS,
     HORIZONS,
     LAMBDA_STEPS,
     MIXTURE_TOLERANCES,
     ROOT_VALUES,
-    NAVIGATION_MODELS,
     PLANNERS,
     VELOCITY_REFERENCES,
     ModelParams,
@@ -326,7 +326,7 @@ VEHICLE_RULES: dict[str, tuple[str, str, dict]] = {
 }
 # [vehicle.navigation]; "choice" kinds list their allowed strings, "file" is a path relative to the mission.
 NAVIGATION_RULES: dict[str, tuple[str, str, dict]] = {
-    "model": ("", "choice", {"choices": NAVIGATION_MODELS}),
+    "model": ("", "choice", {"choices": MODELS}),   # the registered models' names, a third package's too
     # over 100 % of the distance travelled is no navigation at all, and certainly a unit mistake
     "along_track_pct": ("% of distance travelled", "float", {"minimum": 0, "maximum": 100}),
     "cross_track_pct": ("% of distance travelled", "float", {"minimum": 0, "maximum": 100}),

@@ -26,7 +26,6 @@ class VehicleParams:
     final_surfacing: int = 1          # 1 = the exported mission ends with a surfacing at the goal, for recovery
 
 
-NAVIGATION_MODELS = ("metric", "paper-grid")
 ERROR_SPECS = ("1-sigma", "CEP50")
 VELOCITY_REFERENCES = ("water", "ground")
 

@@ -31,7 +31,7 @@ from numba import njit, types
 
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk
-from w2l_mission.problems.auv import nearest_cells
+from w2l_mission.problems.auv.builders import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
 from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, PROGRESS_T, SIM_STEP_T, STATE_DTYPE
 

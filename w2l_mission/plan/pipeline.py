@@ -21,7 +21,8 @@ from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, WITHIN, Certified, Optimu
 from w2l_mission.plan.schedule import (
     RiskEstimate, clopper_pearson, estimate_risk, sample_executions, schedule_from_record,
 )
-from w2l_mission.problems.auv import build_auv_model, nearest_cells
+from w2l_mission.problems.auv import build_auv_model
+from w2l_mission.problems.auv.builders import nearest_cells
 from w2l_mission.problems.auv.policies import SchedulePolicy
 from w2l_mission.sim.configs import OPTIMAL_PLANNER, scenario_params
 from w2l_mission.sim.run import RunRecord, default_max_steps, resolve_params, run_model

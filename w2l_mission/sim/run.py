@@ -103,15 +103,15 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
              max_steps: int | None = None, nominal: bool = False, progress=None) -> RunRecord:
     """Simulate one run of `planner` along `path` (start = path[0], goal = path[-1]) on the grid `classes`
     with the LLP's `direction` field, under the paper-grid model (`run_model` for any model)."""
-    from w2l_mission.problems.auv import with_route_horizon
-    from w2l_mission.problems.auv.grid import build_model
+    from w2l_mission.problems.auv.builders import with_route_horizon
+    from w2l_mission.problems.auv.grid.builder import build_grid_model
 
     model = model or ModelParams()
     params = resolve_params(planner, params)
     path = np.asarray(path, dtype=np.int64)
     if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2:
         raise input_error("run", "path", "needs at least two waypoints as an (N, 2) array of (row, col)")
-    auv = with_route_horizon(build_model(classes, direction, path[-1], model, params, cell_size, path=path),
+    auv = with_route_horizon(build_grid_model(classes, direction, path[-1], model, params, cell_size, path=path),
                              classes, 1.0)
     limit = default_max_steps(len(path), model) if max_steps is None else int(max_steps)
     return run_model(auv, planner=planner, params=params, seed=seed, keep_particles=keep_particles,

@@ -1,12 +1,12 @@
 """What every AUV model shares (docs/DESIGN.md §2): actions, run status, failure causes and the state slots that the
 simulators read without knowing the model.
 
-Each model lays out its own float64 state (`grid.py`, `metric.py`) but keeps the true position in slots 0-1,
-the dead-reckoned position in 2-3, the status in 4 and the just-fixed flag in 5, so that a run, a schedule
-simulator and the review can read any model's state the same way.
+Each model lays out its own float64 state (`grid/kernels.py`, `metric/kernels.py`) but keeps the true position
+in slots 0-1, the dead-reckoned position in 2-3, the status in 4 and the just-fixed flag in 5, so that a run, a
+schedule simulator and the review can read any model's state the same way.
 
 The models' functions compiled with an explicit signature are cached against their own file only: after
-changing a value here, touch `grid.py` and `metric.py` (or clear `__pycache__`).
+changing a value here, touch `grid/kernels.py` and `metric/kernels.py` (or clear `__pycache__`).
 """
 
 MOVE, LOCALIZE = 0, 1

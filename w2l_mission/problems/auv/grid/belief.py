@@ -4,7 +4,7 @@ Particles are an (N, 2) int64 array of (row, col); the dead-reckoned cell is one
 (it is a function of the action history), kept in the vehicle's state. Draws come from numba's stream, which
 `w2l_mission.sim.run` seeds once per run. This is the paper's filter, kept for the study: its
 reinvigoration moves particles sideways, which the vehicle's motion never does, and so adds risk of its own
-(docs/DESIGN.md §2.1); the metric model's filter (`metric.py`) needs none.
+(docs/DESIGN.md §2.1); the metric model's filter (`problems/auv/metric/belief.py`) needs none.
 
 After a move every particle is propagated with the same command through the model's own transition, so the
 filter and the planner agree on the physics. Particles that fail are removed and counted (their fraction is
@@ -21,10 +21,8 @@ import numpy as np
 from numba import njit
 
 from w2l_mission.geo.grid import LAND
-from w2l_mission.problems.auv.grid import (
-    ACTIVE, DC, DR, FAILED, FIXED, GOAL, MOVE, STATE_DIM, STATUS, TC, TR,
-    cell_class, spread_cell, surfacing_risk, transition,
-)
+from w2l_mission.problems.auv.grid.kernels import STATE_DIM, cell_class, spread_cell, surfacing_risk, transition
+from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, FAILED, FIXED, GOAL, MOVE, STATUS, TC, TR
 from w2l_mission.solver.interface import STATE_DTYPE
 
 
@@ -121,10 +119,10 @@ def root_states(cells, dr_row, dr_col, fixed, out):
         out[i, FIXED] = fixed
 
 
-# These functions inline the model's transition and cell lookups: recompile them when grid.py changes.
+# These functions inline the model's transition and cell lookups: recompile them when kernels.py changes.
 def _tie_caches() -> None:
     import w2l_mission.geo.grid as grid_module
-    import w2l_mission.problems.auv.grid as model_module
+    import w2l_mission.problems.auv.grid.kernels as model_module
     import w2l_mission.problems.auv.layout as layout_module
     from w2l_mission._cache import depends_on
 

@@ -1,7 +1,7 @@
 """The vehicle's own navigator: a Kalman filter of its persistent errors, updated at every GPS fix
 (docs/DESIGN.md §2.2, "A navigator that learns").
 
-The metric model (`metric.py`) calls these kernels from its compiled transition, so that the run, the
+The metric model (`kernels.py`) calls these kernels from its compiled transition, so that the run, the
 planner's generative model, the schedule's Monte-Carlo and the particle filter keep one transition.
 
 The filter's error vector, in the model's frame (metres: row southwards, col eastwards):
@@ -30,12 +30,14 @@ positions, the chord D = sum L_k u_k. A fix then predicts the covariance in one 
 error (H = [I 0 0]). The state carries the posterior covariance (ACC_* reset) and the estimates.
 
 Every step is exact for the model's own linear-Gaussian errors with a constant forecast current, so the
-covariance depends only on when the fixes were, never on what they showed (DESIGN §7.1 uses that).
+covariance depends only on when the fixes were, never on what they showed (docs/DESIGN.md, "The optimal fixed
+schedule", uses that).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -48,6 +50,12 @@ COV = 25
 N_ERRORS = 6
 NAVIGATED_STATE_DIM = COV + N_ERRORS * N_ERRORS   # 61
 P_ROW, P_COL, DE_E, DE_N, DR_ALONG, DR_CROSS = range(N_ERRORS)
+
+# What a fix's update needs beyond the fix itself, one record (a numba named tuple): `surface_s` the time on the
+# surface (the current's error acts over it), `wind_m` the wind's drift there (1-sigma per axis, m), `gps_m` the
+# GPS error (1-sigma per axis, m), `walk_m_per_sqrt_m` the random walk, `rates_persist` whether the error rates
+# hold for the run (else they are drawn anew at every fix), `sigma_along`, `sigma_cross` their prior 1-sigma.
+FixNoise = namedtuple("FixNoise", "surface_s wind_m gps_m walk_m_per_sqrt_m rates_persist sigma_along sigma_cross")
 
 
 @njit(cache=True, nogil=True)
@@ -149,19 +157,19 @@ def predict_covariance(state, chord_r, chord_c, surface_seconds, wind_m, walk_m_
 
 
 @njit(cache=True, nogil=True)
-def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, surface_seconds, wind_m, gps_m,
-                  walk_m_per_sqrt_m, rates_persist, sigma_along, sigma_cross):
+def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     """The Kalman update of a fix at `gps`: `dr` the dead-reckoned position where the vehicle surfaced, `drift`
-    the surface drift the navigator predicts (forecast and estimated current over the surface time). Updates
+    the surface drift the navigator predicts (forecast and estimated current over the surface time), `noise` the
+    fix's `FixNoise`. Updates
     the estimates and the covariance in `state`, restarts the accumulators at the corrected position, and
     returns it (row, col): the vehicle's new dead-reckoned position. Rates that do not persist are drawn anew
     at a fix, so the filter forgets them: estimate 0, covariance the prior's, uncorrelated."""
     n = N_ERRORS
-    predict_covariance(state, dr_r - state[FIX_R], dr_c - state[FIX_C], surface_seconds, wind_m,
-                       walk_m_per_sqrt_m)
+    predict_covariance(state, dr_r - state[FIX_R], dr_c - state[FIX_C], noise.surface_s, noise.wind_m,
+                       noise.walk_m_per_sqrt_m)
     fix_r, fix_c = dr_r + drift_r, dr_c + drift_c
     y_r, y_c = gps_r - fix_r, gps_c - fix_c
-    g = gps_m * gps_m
+    g = noise.gps_m * noise.gps_m
     s00 = state[COV + n * P_ROW + P_ROW] + g
     s01 = state[COV + n * P_ROW + P_COL]
     s11 = state[COV + n * P_COL + P_COL] + g
@@ -184,7 +192,7 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, surface_sec
     new_c = fix_c + estimate[P_COL]
     state[EST_E] += estimate[DE_E]
     state[EST_N] += estimate[DE_N]
-    if rates_persist:
+    if noise.rates_persist:
         state[EST_ALONG] += estimate[DR_ALONG]
         state[EST_CROSS] += estimate[DR_CROSS]
     else:
@@ -193,8 +201,8 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, surface_sec
             for r in (DR_ALONG, DR_CROSS):
                 state[COV + n * r + k] = 0.0
                 state[COV + n * k + r] = 0.0
-        state[COV + n * DR_ALONG + DR_ALONG] = sigma_along * sigma_along
-        state[COV + n * DR_CROSS + DR_CROSS] = sigma_cross * sigma_cross
+        state[COV + n * DR_ALONG + DR_ALONG] = noise.sigma_along * noise.sigma_along
+        state[COV + n * DR_CROSS + DR_CROSS] = noise.sigma_cross * noise.sigma_cross
     _restart_accumulators(state, new_r, new_c)
     return new_r, new_c
 
