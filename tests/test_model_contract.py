@@ -116,12 +116,18 @@ def test_a_rollout_is_bounded_by_its_steps(name, problem, start, bound):
     for steps in (0, 1, 5, 200):
         for seed in range(10):
             seed_numba(seed)
-            g_r, g_c = problem.rollout(np.array(start, STATE_DTYPE), steps, 1.0, problem.mi, problem.mf)
+            state = np.array(start, STATE_DTYPE)
+            g_r, g_c = problem.rollout(state, steps, 1.0, problem.mi, problem.mf)
             assert np.isfinite(g_r) and np.isfinite(g_c)
             assert abs(g_r) <= steps * scale + 1e-9, (name, steps, g_r)
             assert 0.0 <= g_c <= steps * problem.c_max + 1e-12, (name, steps, g_c)
-            if name in AUV:   # a failure ends the run: its cost is 0 or 1
-                assert g_c in (0.0, 1.0), (name, g_c)
+            # the state the rollout leaves says how far it went: at most one decision point (one leg) a step
+            if name in AUV:
+                auv = AUV[name]
+                assert auv.progress(state, auv.mi, auv.mf) <= auv.progress(np.array(start), auv.mi, auv.mf) + steps
+                assert g_c in (0.0, 1.0), (name, g_c)   # a failure ends the run: its cost is 0 or 1
+            elif name.startswith("cmdp"):
+                assert state[cmdp_reference.T] <= steps
 
 
 @pytest.mark.parametrize("name, problem, start, bound", [p for p in PROBLEMS if p[3] is not None and p[0] not in AUV],
@@ -141,7 +147,8 @@ def test_tiger_ends_when_a_door_opens():
 # --- the AUV models, through the protocol ---------------------------------------------------------------
 def protocol_members() -> list[str]:
     names = set(getattr(AuvModel, "__annotations__", {}))
-    names |= {k for k, v in vars(AuvModel).items() if not k.startswith("_") and (callable(v) or isinstance(v, property))}
+    names |= {k for k, v in vars(AuvModel).items()
+              if not k.startswith("_") and (callable(v) or isinstance(v, property))}
     return sorted(names)
 
 

@@ -71,6 +71,18 @@ def test_w2l_plan_plans_and_reports_a_mission_with_the_toy_model(drift_line, tmp
     assert report["certification"]["verdict"] == "within" and risk["p_fail"] <= report["budget"]["c_hat"], risk
 
 
+def test_a_name_registered_twice_is_refused_and_the_built_in_names_come_first(drift_line):
+    from w2l_mission.model_registry import MODELS, register
+
+    assert list(MODELS)[:2] == ["metric", "paper-grid"] and "drift-line" in list(MODELS)
+    assert register("drift-line", drift_line.build) is drift_line.build   # the same builder again: harmless
+    with pytest.raises(ValueError, match="already registered"):
+        register("drift-line", lambda scenario, params: None)
+    assert "no-such-model" not in MODELS and ["a"] not in MODELS
+    with pytest.raises(KeyError, match="no-such-model"):
+        MODELS["no-such-model"]
+
+
 def test_the_toy_model_keeps_the_contract(drift_line):
     from w2l_mission.problems.auv.contract import AuvModel
     from w2l_mission.scenario import load_scenario

@@ -25,7 +25,7 @@ def traffic_array(surface_risk, shape) -> np.ndarray:
 
 
 def with_route_horizon(auv, classes, leg_cells: float):
-    """`auv` with the shortest horizon its route needs (`unsafe_stretch` + 1, docs/DESIGN.md §3)."""
+    """`auv` with the shortest horizon its route needs (`unsafe_stretch` + 1, docs/DESIGN.md, "The planners")."""
     cells = auv.point_cells(range(auv.n_points))
     return replace(auv, min_depth=unsafe_stretch(classes, cells, leg_cells) + 1)
 
@@ -40,8 +40,8 @@ def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
     (`leg_cells`, in cells) of a no-surface zone, where a vehicle that surfaces after a leg of drift may be in it.
 
     The search's horizon must span such a stretch and the first safe fix after it, or the planner cannot see
-    that a fix before the stretch is what makes it safe (docs/DESIGN.md §3: the horizon in moves is at least
-    this plus one).
+    that a fix before the stretch is what makes it safe (docs/DESIGN.md, "The planners": the horizon in moves is
+    at least this plus one).
     """
     zones = np.asarray(classes) == NO_SURFACE
     if not zones.any():

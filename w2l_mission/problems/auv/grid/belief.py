@@ -1,15 +1,15 @@
-"""The paper-grid model's belief: a particle filter over the true cell (docs/DESIGN.md §2.1).
+"""The paper-grid model's belief: a particle filter over the true cell (docs/DESIGN.md, "`paper-grid`").
 
 Particles are an (N, 2) int64 array of (row, col); the dead-reckoned cell is one value shared by all of them
 (it is a function of the action history), kept in the vehicle's state. Draws come from numba's stream, which
 `w2l_mission.sim.run` seeds once per run. This is the paper's filter, kept for the study: its
 reinvigoration moves particles sideways, which the vehicle's motion never does, and so adds risk of its own
-(docs/DESIGN.md §2.1); the metric model's filter (`problems/auv/metric/belief.py`) needs none.
+(docs/DESIGN.md, "`paper-grid`"); the metric model's filter (`problems/auv/metric/belief.py`) needs none.
 
 After a move every particle is propagated with the same command through the model's own transition, so the
 filter and the planner agree on the physics. Particles that fail are removed and counted (their fraction is
-the step's "failed-particle fraction" of docs/DESIGN.md §6); particles that reach the goal are removed too, because
-the vehicle is still running and so has not arrived. The survivors are kept and topped up to N by copying
+the step's "failed-particle fraction" of docs/DESIGN.md, "Metrics"); particles that reach the goal are removed
+too, because the vehicle is still running and so has not arrived. The survivors are kept and topped up to N by copying
 random survivors, then each particle is moved one cell in a random direction with probability
 `reinvigoration` (onto a navigable non-goal cell only), which keeps the cloud from collapsing onto a few
 cells. If nothing survives, the belief is reset to the dead-reckoned cell and the caller records it.

@@ -34,8 +34,9 @@ def build_grid_model(classes: np.ndarray, direction: np.ndarray, goal, model: Mo
     """Pack a grid, its direction field, the path and the parameters into the compiled model's arrays.
 
     Probabilities are checked here, in Python, because the compiled code trusts them. `path` (the (N, 2)
-    waypoint cells) gives each path cell its waypoint index, what a fixed schedule counts by (docs/DESIGN.md §7).
-    `surface_risk` (H, W) is the traffic's P(a surfacing fails) per cell (docs/DESIGN.md §2.5); None or all 0:
+    waypoint cells) gives each path cell its waypoint index, what a fixed schedule counts by (docs/DESIGN.md,
+    "The schedule").
+    `surface_risk` (H, W) is the traffic's P(a surfacing fails) per cell (docs/DESIGN.md, "Traffic"); None or all 0:
     no graded risk, the model and its draws exactly as without it.
     """
     classes = np.asarray(classes)

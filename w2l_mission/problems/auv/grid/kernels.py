@@ -1,4 +1,5 @@
-"""The paper's cell model of the AUV, `paper-grid` (docs/DESIGN.md §2.1): its compiled kernels over a numeric state.
+"""The paper's cell model of the AUV, `paper-grid` (docs/DESIGN.md, "`paper-grid`"): its compiled kernels over a
+numeric state.
 
 State (float64[6], whole numbers): [true row, true col, dead-reckoned row, dead-reckoned col, status, fixed];
 status ACTIVE, GOAL or FAILED; fixed = 1 right after an exact fix. Actions: MOVE = 0, LOCALIZE = 1. The grid,
@@ -15,7 +16,7 @@ cell is checked in order: off the grid -> failed (left-map), LAND -> failed (gro
 (also the first cell of an overshoot: the vehicle is done once it is there). move is not available when the
 dead-reckoned cell is the goal (the vehicle believes it is there but has not arrived) or has no command.
 localize: fails with the surfacing's risk at the true cell (`surfacing_risk`): 1 in a NO_SURFACE cell (cause
-no-surface), the traffic's p elsewhere (cause traffic, docs/DESIGN.md §2.5), decided by the step's uniform
+no-surface), the traffic's p elsewhere (cause traffic, docs/DESIGN.md, "Traffic"), decided by the step's uniform
 draw `u` (a fix has no motion outcome, so the draw the study always made serves, and traffic adds no draw);
 else the fix (the true cell, plus GPS noise if set)
 becomes the dead-reckoned cell. A second exact fix straight after one is not an action: it leaves the state
@@ -103,7 +104,8 @@ def path_position(mi, r, c):
 @njit(cache=True, nogil=True, inline="always")
 def surfacing_risk(mi, mf, r, c):
     """(P(a surfacing in cell (r, c) fails), its cause): 1 and no-surface in a NO_SURFACE cell, the traffic's p
-    and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read (docs/DESIGN.md §2.5)."""
+    and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read (docs/DESIGN.md,
+    "Traffic")."""
     if cell_class(mi, r, c) == NO_SURFACE:
         return 1.0, CAUSE_NO_SURFACE
     if mf[MF_TRAFFIC] == 0.0:
@@ -252,7 +254,7 @@ def auv_step(state, action, mi, mf):
 def auv_spread_step(state, action, mi, mf):
     """The generative model for the search as the belief sees it: after a move the true cell spreads as the
     particle filter spreads its particles (`transition`'s `spread`), so that the search predicts the risk the
-    belief will show (docs/DESIGN.md §2.1)."""
+    belief will show (docs/DESIGN.md, "`paper-grid`")."""
     r, c, o, terminal, cause = drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
     return r, c, o, terminal
 

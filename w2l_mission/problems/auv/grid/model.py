@@ -38,7 +38,7 @@ class GridModel:
     reinvigoration: float
     path: np.ndarray = field(repr=False)   # (N, 2) the waypoint cells: the decision points
     kind: str = "paper-grid"
-    min_depth: int = 0   # the search's shortest horizon on this route (`build_auv_model`, docs/DESIGN.md §3)
+    min_depth: int = 0   # the search's shortest horizon on this route (`builders.with_route_horizon`)
     state_dim: int = STATE_DIM
     n_draws: int = 3
 

@@ -1,4 +1,4 @@
-"""The metric model's belief: a particle filter whose particles are whole states (docs/DESIGN.md §2.3).
+"""The metric model's belief: a particle filter whose particles are whole states (docs/DESIGN.md, "The belief").
 
 Each particle carries its own error rates and current error; the dead-reckoned position, the target, the fix
 flag and a learning navigator's state are the vehicle's own, the same in every particle. Particles move through
@@ -133,7 +133,7 @@ def belief_fix(particles, vehicle, mi, mf):
     """After a fix (the vehicle's new dead-reckoned position): the true position is the fix less a GPS error,
     the error rates start anew (where they persist each particle keeps its own), each particle keeps its
     current. A learning navigator's Kalman posterior is exact for the model's linear-Gaussian errors, so
-    there the particles are drawn from it: position, current and rates (docs/DESIGN.md §2.3)."""
+    there the particles are drawn from it: position, current and rates (docs/DESIGN.md, "The belief")."""
     share_vehicle(particles, vehicle)
     if mf[MF_LEARN] > 0.0:
         factor = psd_factor(covariance_of(vehicle))

@@ -1,4 +1,4 @@
-"""The vehicle's navigation in metres, `metric` (docs/DESIGN.md §2.2), the model of a real mission: its compiled
+"""The vehicle's navigation in metres, `metric` (docs/DESIGN.md, "`metric`"), the model of a real mission: its compiled
 kernels (the collision raster's look-ups, the transition, legal actions, rollout and progress).
 
 The grid is only the map. True and dead-reckoned positions are continuous, in metres in the grid's frame
@@ -27,7 +27,7 @@ reckoning arrives at the goal when the true position is within `goal_radius_m` o
 available and the vehicle must surface, as in the paper's model. The last station, the recovery point, is
 where the route last keeps `goal_radius_m` from land (`end_with_standoff`), not the goal cell on the beach.
 localize: a surfacing fails with its risk at the true position (`surfacing_risk`): 1 in a no-surface zone
-(no-surface), the traffic's p of the planning cell elsewhere (traffic, docs/DESIGN.md §2.5), decided by a
+(no-surface), the traffic's p of the planning cell elsewhere (traffic, docs/DESIGN.md, "Traffic"), decided by a
 uniform draw made only where 0 < p < 1 (the true vehicle maps its otherwise unused random-walk normal to
 one), so that without traffic every stream is as before. On the surface the
 vehicle drifts with the current and the wind for the hold and the ascent/descent time (grounding there
@@ -35,7 +35,7 @@ fails too); the fix at the end is the true position plus the GPS error; the dead
 to it and the error rates are drawn anew (the "% of distance travelled" spec is the error accumulated since
 the last fix). Without learning the current's error is not learnt from fixes; with `learn_from_fixes` the
 navigator's Kalman filter updates its estimates from the fix, the dead-reckoned position is its corrected
-one, and the vehicle steers with the estimates from then on (docs/DESIGN.md §2.2).
+one, and the vehicle steers with the estimates from then on (docs/DESIGN.md, "`metric`").
 
 A fix's observation in the tree is a single symbol: after a fix the error is reset, so what follows depends
 on the fix's exact position only through a few metres of offset from the route, while branching on it would
@@ -144,7 +144,7 @@ def surface_class(mi, mf, row_m, col_m):
 def surfacing_risk(mi, mf, row_m, col_m):
     """(P(a surfacing at this point fails), its cause): 1 and no-surface in a no-surface zone, the traffic's p of
     the planning cell and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read
-    (docs/DESIGN.md §2.4)."""
+    (docs/DESIGN.md, "Traffic")."""
     if surface_class(mi, mf, row_m, col_m) == NO_SURFACE:
         return 1.0, CAUSE_NO_SURFACE
     off = mi[MI_OFF_TRAFFIC]

@@ -38,7 +38,7 @@ class MetricModel:
     kind: str = "metric"
     state_dim: int = STATE_DIM
     n_draws: int = N_DRAWS
-    min_depth: int = 0   # the search's shortest horizon on this route (`build_auv_model`, docs/DESIGN.md §3)
+    min_depth: int = 0   # the search's shortest horizon on this route (`builders.with_route_horizon`)
 
     @property
     def n_stations(self) -> int:
@@ -117,9 +117,9 @@ class MetricModel:
         and dead-reckoned position both the station, heading for the next one.
 
         A learning navigator's knowledge there depends on the fixes before, which a leg does not know
-        (docs/DESIGN.md §7.1): it is what fixes at the stations `earlier` and then at `index` teach
-        (`learnt_covariance`); without `earlier`, one fix at `index` after the start (without drift on the
-        surface, about the least any schedule with a fix there knows). The position is known before the fix.
+        (docs/DESIGN.md, "The optimal fixed schedule"): it is what fixes at the stations `earlier` and then at
+        `index` teach (`learnt_covariance`); without `earlier`, one fix at `index` after the start (without drift
+        on the surface, about the least any schedule with a fix there knows). The position is known before the fix.
         The estimates are the errors less a draw from that posterior, made from the row's own error draws
         (scaled by the filter's factor), so no other stream moves."""
         out = np.array(state, STATE_DTYPE)   # one state, or one per row

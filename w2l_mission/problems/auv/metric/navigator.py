@@ -1,5 +1,5 @@
 """The vehicle's own navigator: a Kalman filter of its persistent errors, updated at every GPS fix
-(docs/DESIGN.md §2.2, "A navigator that learns").
+(docs/DESIGN.md, "A navigator that learns").
 
 The metric model (`kernels.py`) calls these kernels from its compiled transition, so that the run, the
 planner's generative model, the schedule's Monte-Carlo and the particle filter keep one transition.
