@@ -3,6 +3,8 @@ reported by `w2l plan` like the built-in ones: adding a model is writing one pac
 
 import json
 import math
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -94,3 +96,20 @@ def test_the_toy_model_keeps_the_contract(drift_line):
     auv = drift_line.build(scenario, default_params("cc-pomcp"))
     assert isinstance(auv, AuvModel)
     assert math.isclose(auv.route_length_m, (auv.n_points - 1) * scenario.grid.cell_size)
+
+
+def test_an_installed_package_s_model_is_found_by_the_command_line_through_its_entry_point(tmp_path):
+    """The package as pip would install it (its metadata naming the module that registers the model, group
+    `w2l_mission.models`), in a fresh `w2l plan` process that nobody told about it."""
+    site = tmp_path / "site"
+    info = site / "drift_line_example-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: drift-line-example\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[w2l_mission.models]\ndrift-line = drift_line\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(REPO / "examples"), str(REPO)])}
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "w2l_mission", "plan", str(drift_mission(tmp_path)), "-o", str(out),
+                           "--runs", "200", "--simulations", "100", "--particles", "100", "--quiet", "--rerun", "none"],
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((out / "report.json").read_text())["navigation"]["model"] == "drift-line"

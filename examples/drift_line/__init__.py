@@ -5,7 +5,11 @@ mission's `cross_track_pct`), lost where it strays beyond the corridor (the rout
 It shows what adding a model takes: compiled kernels with the solver's signatures (`kernels.py`), a class with
 the operations of `w2l_mission.problems.auv.contract.AuvModel` and a builder from a scenario (`model.py`), and
 the registration below. Importing the package makes `model = "drift-line"` a valid `[vehicle.navigation]
-model`; nothing in w2l_mission names it.
+model`; nothing in w2l_mission names it. Installed, the package names the module that registers it in its
+metadata, and `w2l` imports it when a mission asks for the model:
+
+    [project.entry-points."w2l_mission.models"]
+    drift-line = "drift_line"
 """
 
 from drift_line.model import NAME, DriftLineModel, build
