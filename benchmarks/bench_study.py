@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from _common import cpu_name  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
-from w2l_mission.sim.study import DEFAULT_CONFIGS, DEFAULT_ENVS, default_jobs, make_spec, run_study  # noqa: E402
+from w2l_mission.study import DEFAULT_CONFIGS, DEFAULT_ENVS, StudyOptions, default_jobs, make_spec, run_study  # noqa: E402
 
 
 def main() -> int:
@@ -58,7 +58,7 @@ def main() -> int:
 
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
-        result = run_study(spec, outdir, jobs=args.jobs, progress=False, figures=False, log=lambda _: None)
+        result = run_study(spec, outdir, StudyOptions(jobs=args.jobs, progress=False, figures=False, log=lambda _: None))
         wall = time.perf_counter() - began
         stop.set()
         lines = [json.loads(x) for x in (outdir / "results.jsonl").read_text().splitlines()]

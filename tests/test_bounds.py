@@ -10,7 +10,8 @@ from pyproj import CRS
 from test_config import real
 from w2l_mission.cli import main
 from w2l_mission.config import load_mission, mission_from_dict
-from w2l_mission.errors import W2LError, format_bytes
+from w2l_mission.errors import W2LError
+from w2l_mission.resources import format_bytes
 from w2l_mission.geo.grid import GridMap
 from w2l_mission.geo.rasterize import check_memory
 

@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("distributed")
 
 from w2l_mission.errors import W2LError  # noqa: E402
-from w2l_mission.sim.study import connect_dask  # noqa: E402
+from w2l_mission.study import connect_dask  # noqa: E402
 
 TIMEOUT_S = 2.0
 

@@ -14,7 +14,8 @@ from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_SURFACE, WATER, GridMap
 from w2l_mission.geo.layers import read_area_layer
 from w2l_mission.geo.picture import cells_xy, draw_map, save_map_png
-from w2l_mission.geo.rasterize import BYTES_PER_CELL, build_grid, check_memory, grid_spec, write_geotiff
+from w2l_mission.export.grid_files import write_geotiff
+from w2l_mission.geo.rasterize import BYTES_PER_CELL, build_grid, check_memory, grid_spec
 from w2l_mission.geo.synthetic import format_ascii, load_ascii, parse_ascii
 from w2l_mission.scenario import builtin_scenario
 

@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from w2l_mission.cli import main
 from w2l_mission.config import load_mission
-from w2l_mission.errors import W2LError, check_fits_memory
+from w2l_mission.errors import W2LError
+from w2l_mission.resources import check_fits_memory
 from w2l_mission.scenario import BUILTIN_MISSIONS, data_root, resolve_mission
 
 REPO = Path(__file__).resolve().parent.parent

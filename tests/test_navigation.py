@@ -139,7 +139,7 @@ def test_the_study_keeps_the_papers_cell_model_and_the_product_plans_in_metres()
     assert builtin_scenario("stt").navigation.model == "metric"
     assert builtin_scenario("stt-paper").navigation.model == "paper-grid"
     assert builtin_scenario("tunnel").navigation.model == "paper-grid"
-    from w2l_mission.sim.study import DEFAULT_ENVS
+    from w2l_mission.study import DEFAULT_ENVS
 
     # an environment is the mission of its name: the paper's ENV-STT is stt-paper, `stt` the product's
     assert "stt-paper" in DEFAULT_ENVS and "stt" not in DEFAULT_ENVS

@@ -11,13 +11,13 @@ import pytest
 from test_navigation import channel
 from test_schedule import corner_grid, exact_failure_probability
 from w2l_mission.cli import main
-from w2l_mission.errors import W2LError
+from w2l_mission.errors import NoSchedule
 from w2l_mission.params import NavigationParams, paper_params
 from w2l_mission.plan import pipeline
 from w2l_mission.plan.optimal import (
     OVER, UNDECIDED, WITHIN, LegRisks, certify, estimated_success, find_optimum, leg_risks, optimal_schedules,
 )
-from w2l_mission.plan.pipeline import make_plan, tighten
+from w2l_mission.plan.pipeline import Certifier, make_plan, tighten
 from w2l_mission.plan.schedule import estimate_risk
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.scenario import scenario_from_grid
@@ -145,15 +145,14 @@ def test_a_schedule_over_budget_is_repaired_not_exported(corner):
     scenario, auv = corner
     n = len(scenario.path)
     optimum = find_optimum(scenario, auv, n, 0.13, runs=2000, max_runs=64_000, seed=5)
-    schedule, cert, repair = tighten(auv, n, "test", [], optimum, 0.13, runs=2000, max_runs=64_000, seed=5,
-                                     max_steps=0)
+    certifier = Certifier(auv, n, 0.13, runs=2000, max_runs=64_000, seed=5, max_steps=0)
+    schedule, cert, repair = tighten(certifier, "test", [], optimum)
     assert repair["planned_risk"]["verdict"] == OVER and repair["actions"]
     assert all(a.startswith("added a fix") for a in repair["actions"])
     assert cert.verdict == WITHIN and cert.risk.p_fail_ci95[1] <= 0.13
     assert len(schedule) <= optimum.fixes + 1 and schedule
     # one with far more fixes than the optimum + 1 is pruned to it, still within
-    many, cert, repair = tighten(auv, n, "test", optimum.legs.candidates, optimum, 0.13, runs=2000,
-                                 max_runs=64_000, seed=5, max_steps=0)
+    many, cert, repair = tighten(certifier, "test", optimum.legs.candidates, optimum)
     assert len(many) <= optimum.fixes + 1 and cert.verdict == WITHIN and repair["actions"]
 
 
@@ -198,5 +197,5 @@ def test_no_schedule_within_the_budget_is_one_clear_error(corner):
     params = paper_params("cc-pomcp")
     from dataclasses import replace
 
-    with pytest.raises(W2LError, match="optimal: no fixed schedule .* certifies within the budget c_hat = 0.001"):
+    with pytest.raises(NoSchedule, match="optimal: no fixed schedule .* certifies within the budget c_hat = 0.001"):
         make_plan(scenario, planner="optimal", runs=500, params=replace(params, c_hat=0.001), max_runs=4000)

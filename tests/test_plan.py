@@ -9,7 +9,7 @@ import shapely
 from pyogrio.raw import read as ogr_read
 
 from w2l_mission.cli import main
-from w2l_mission.errors import W2LError
+from w2l_mission.errors import NoSchedule
 from w2l_mission.plan.pipeline import make_plan
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.geo.path import route_indices
@@ -215,7 +215,7 @@ def test_surfacing_points_are_at_depth_zero_and_transit_points_at_transit_depth(
 def test_a_nominal_run_that_never_arrives_is_not_exported(stt):
     limited = replace(stt, model=replace(stt.model, max_steps=5))
     params = replace(paper_params("cc-pomcp"), simulations=50, particles=50)
-    with pytest.raises(W2LError, match="did not bring the vehicle to the goal.*timeout after 5 steps"):
+    with pytest.raises(NoSchedule, match="did not bring the vehicle to the goal.*timeout after 5 steps"):
         make_plan(limited, seed=1, runs=10, params=params, keep_particles=False)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from w2l_mission.sim.study import make_spec, run_study
+from w2l_mission.study import StudyOptions, make_spec, run_study
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -27,7 +27,7 @@ def test_the_published_study_reproduces(tmp_path):
     published = rows(PUBLISHED)
     configs = list(dict.fromkeys(config for _, config in published))
     spec = make_spec(configs=configs, runs=100, seed=0)
-    run_study(spec, tmp_path / "study", progress=False, figures=False, log=lambda _: None)
+    run_study(spec, tmp_path / "study", StudyOptions(progress=False, figures=False, log=lambda _: None))
     assert rows(tmp_path / "study" / "summary.csv") == published
     # The product's CC-POMCP bounds the whole mission (issue 9): its mean cumulative collision is within the budget
     # in every environment, and in TUNNEL (docs/RESULTS.md) under the paper's configuration, which exceeds

@@ -12,7 +12,7 @@ from test_chart import GOAL, START, box, cell_at, deep_sea, mission, one_error_l
 from w2l_mission.cli import main
 from w2l_mission.geo.enc_write import EncFeature, write_enc
 from w2l_mission.geo.grid import LAND, NO_DEPTH_DATA, NO_SURFACE, POINT_HAZARD, SHALLOW, WATER
-from w2l_mission.geo.s57 import DEFAULT_CLASS_ROLES
+from w2l_mission.s57 import DEFAULT_CLASS_ROLES
 from w2l_mission.scenario import load_scenario
 
 MIDDLE = ((START[0] + GOAL[0]) / 2, START[1])   # on the straight line from start to goal
@@ -114,7 +114,7 @@ def test_the_charts_own_radius_is_used_where_it_is_larger(tmp_path):
 
 
 def test_every_default_class_is_in_gdals_catalogue_and_a_role():
-    from w2l_mission.geo.s57 import ROLES, object_class_codes
+    from w2l_mission.s57 import ROLES, object_class_codes
 
     codes = object_class_codes()
     assert all(acronym in codes and role in ROLES for acronym, role in DEFAULT_CLASS_ROLES.items())

@@ -18,8 +18,8 @@ import pytest
 
 psutil = pytest.importorskip("psutil")
 
-from w2l_mission.commands.plan import PLAN_FILES  # noqa: E402
-from w2l_mission.sim.study import RESULTS_NAME, read_results  # noqa: E402
+from w2l_mission.app.plan import PLAN_FILES  # noqa: E402
+from w2l_mission.study import RESULTS_NAME, read_results  # noqa: E402
 
 PR_SET_CHILD_SUBREAPER = 36
 SMALL_PLAN = ["--runs", "200", "--simulations", "200", "--particles", "100", "--rerun", "none", "--quiet"]
@@ -140,11 +140,11 @@ def plan_trial(tmp_path: Path, index: int, signum: int, delay_s: float) -> str |
 @pytest.fixture(scope="module")
 def partial_study(tmp_path_factory):
     """A study folder holding 3 finished runs of SMALL_STUDY (its 12): what every trial resumes."""
-    from w2l_mission.sim.study import make_spec, run_study
+    from w2l_mission.study import StudyOptions, make_spec, run_study
 
     folder = tmp_path_factory.mktemp("study") / "base"
-    run_study(make_spec(envs=["training"], runs=2), folder, jobs=1, progress=False, figures=False, max_new_runs=3,
-              log=lambda text: None)
+    run_study(make_spec(envs=["training"], runs=2), folder, StudyOptions(jobs=1, progress=False, figures=False, max_new_runs=3,
+              log=lambda text: None))
     return folder
 
 

@@ -26,10 +26,11 @@ from w2l_mission.scenario import builtin_scenario
 from w2l_mission.sim import configs as cfg
 from w2l_mission.sim import metrics as met
 from w2l_mission.sim.run import run_scenario
-from w2l_mission.sim.study import (
-    LINE_FIELDS, RESULTS_NAME, make_spec, read_results, record_summary, replay, replay_command, run_seed,
+from w2l_mission.study import (
+    RESULTS_NAME, StudyOptions, make_spec, read_results, record_summary, replay, replay_command, run_seed,
     run_study, spec_from_manifest, without_timing,
 )
+from w2l_mission.study.store import LINE_FIELDS
 
 REPO = Path(__file__).resolve().parent.parent
 ENVS = ("training", "tunnel")
@@ -65,7 +66,7 @@ def summary_rows(outdir: Path, drop_timing=True) -> list[dict]:
 def study(tmp_path_factory):
     """The reference: a small study run uninterrupted, in this process."""
     outdir = tmp_path_factory.mktemp("study") / "out"
-    result = run_study(small_spec(), outdir, jobs=1, progress=False, log=lambda _: None)
+    result = run_study(small_spec(), outdir, StudyOptions(jobs=1, progress=False, log=lambda _: None))
     return outdir, result
 
 
@@ -146,7 +147,7 @@ def test_run_seed_is_stable_and_distinct():
     assert len(seeds) == 2 * 2 * 2 * 20
     assert all(0 <= s < 2 ** 63 for s in seeds)
     # Not Python's hash(): the same in a fresh interpreter (PYTHONHASHSEED differs per process).
-    out = subprocess.run([sys.executable, "-c", "from w2l_mission.sim.study import run_seed; "
+    out = subprocess.run([sys.executable, "-c", "from w2l_mission.study import run_seed; "
                           "print(run_seed(3, 'stt', 'm2', 41))"], capture_output=True, text=True, check=True,
                          cwd=REPO, env={**os.environ, "PYTHONHASHSEED": "123"})
     assert int(out.stdout) == run_seed(3, "stt", "m2", 41)
@@ -181,19 +182,19 @@ def test_replay_with_run_scenario_and_w2l_run_gives_the_same_record(study, capsy
 def test_interrupted_then_resumed_gives_the_same_summary(study, tmp_path):
     reference, _ = study
     outdir = tmp_path / "s"
-    partial = run_study(small_spec(), outdir, jobs=1, progress=False, log=lambda _: None, max_new_runs=5)
+    partial = run_study(small_spec(), outdir, StudyOptions(jobs=1, progress=False, log=lambda _: None, max_new_runs=5))
     assert len(lines_of(outdir)) == 5 and not (outdir / "summary.csv").exists()
     assert len(partial.lines) == 5
     # resume in two more slices, the last one on two processes
-    run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None, max_new_runs=4)
-    done = run_study(small_spec(), outdir, jobs=2, resume=True, progress=False, log=lambda _: None)
+    run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None, max_new_runs=4))
+    done = run_study(small_spec(), outdir, StudyOptions(jobs=2, resume=True, progress=False, log=lambda _: None))
     assert done.resumed == 9 and done.executed == len(ENVS) * len(CONFIGS) * RUNS - 9
     assert by_key(lines_of(outdir)) == by_key(lines_of(reference))
     assert summary_rows(outdir) == summary_rows(reference)
     sessions = json.loads((outdir / "study.json").read_text())["sessions"]
     assert [s["executed"] for s in sessions] == [5, 4, 15] and sessions[-1]["complete"]
     # resuming a finished study runs nothing and rewrites the same summary
-    again = run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None, figures=False)
+    again = run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None, figures=False))
     assert again.executed == 0 and summary_rows(outdir) == summary_rows(reference)
 
 
@@ -224,25 +225,25 @@ def test_killed_study_resumes_from_its_results_file(study, tmp_path):
 def test_truncated_or_corrupt_results_are_reported_with_the_line_number(study, tmp_path):
     reference, _ = study
     outdir = tmp_path / "t"
-    run_study(small_spec(), outdir, jobs=1, progress=False, log=lambda _: None, max_new_runs=6)
+    run_study(small_spec(), outdir, StudyOptions(jobs=1, progress=False, log=lambda _: None, max_new_runs=6))
     results = outdir / RESULTS_NAME
     good = results.read_bytes()
     # a write cut off half way through line 7
     results.write_bytes(good + good.splitlines(keepends=True)[0][:40])
     with pytest.raises(W2LError, match=r"results\.jsonl: line 7: incomplete line"):
-        run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None)
+        run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None))
     assert results.read_bytes() == good + good.splitlines(keepends=True)[0][:40]  # never overwritten
     # garbage in the middle
     rows = good.splitlines(keepends=True)
     results.write_bytes(b"".join(rows[:2] + [b"{not json\n"] + rows[2:]))
     with pytest.raises(W2LError, match=r"line 3: not valid JSON"):
-        run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None)
+        run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None))
     # a line from another study (its seed does not match)
     doctored = json.loads(rows[1])
     doctored["seed"] += 1
     results.write_bytes(b"".join([rows[0], json.dumps(doctored).encode() + b"\n"] + rows[2:]))
     with pytest.raises(W2LError, match=r"line 2: run .* has seed"):
-        run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None)
+        run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None))
     # a missing field, and a duplicated run
     short = json.loads(rows[0])
     del short["steps"]
@@ -254,28 +255,28 @@ def test_truncated_or_corrupt_results_are_reported_with_the_line_number(study, t
         read_results(results)
     # repaired: the study completes with the reference's results
     results.write_bytes(good)
-    run_study(small_spec(), outdir, jobs=1, resume=True, progress=False, log=lambda _: None, figures=False)
+    run_study(small_spec(), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None, figures=False))
     assert by_key(lines_of(outdir)) == by_key(lines_of(reference))
 
 
 def test_resume_refuses_other_options_and_refuses_a_non_empty_folder_without_it(study, tmp_path):
     outdir = tmp_path / "r"
-    run_study(small_spec(), outdir, jobs=1, progress=False, log=lambda _: None, max_new_runs=2)
+    run_study(small_spec(), outdir, StudyOptions(jobs=1, progress=False, log=lambda _: None, max_new_runs=2))
     with pytest.raises(W2LError, match=r"started with runs = 3, not 4"):
-        run_study(small_spec(runs=4), outdir, jobs=1, resume=True, progress=False, log=lambda _: None)
+        run_study(small_spec(runs=4), outdir, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None))
     with pytest.raises(W2LError, match=r"not empty; choose another folder or pass --force"):
-        run_study(small_spec(), outdir, jobs=1, progress=False, log=lambda _: None)
+        run_study(small_spec(), outdir, StudyOptions(jobs=1, progress=False, log=lambda _: None))
     # --resume with no options takes the study's own
     assert spec_from_manifest(outdir) == small_spec()
     # --force starts over
-    run_study(small_spec(runs=1), outdir, jobs=1, force=True, progress=False, log=lambda _: None, figures=False)
+    run_study(small_spec(runs=1), outdir, StudyOptions(jobs=1, force=True, progress=False, log=lambda _: None, figures=False))
     assert len(lines_of(outdir)) == len(ENVS) * len(CONFIGS)
     # a folder that is not a study
     other = tmp_path / "other"
     other.mkdir()
     (other / "notes.txt").write_text("mine")
     with pytest.raises(W2LError, match=r"holds no study"):
-        run_study(small_spec(), other, jobs=1, resume=True, progress=False, log=lambda _: None)
+        run_study(small_spec(), other, StudyOptions(jobs=1, resume=True, progress=False, log=lambda _: None))
     assert (other / "notes.txt").read_text() == "mine"
 
 
@@ -285,7 +286,7 @@ def test_resume_refuses_other_options_and_refuses_a_non_empty_folder_without_it(
 def test_process_pool_gives_the_same_runs(study, tmp_path):
     reference, _ = study
     spec = small_spec(envs=("tunnel",), configs=("cc-pomcp", "m2"))
-    result = run_study(spec, tmp_path / "pool", jobs=2, progress=False, log=lambda _: None, figures=False)
+    result = run_study(spec, tmp_path / "pool", StudyOptions(jobs=2, progress=False, log=lambda _: None, figures=False))
     assert json.loads((tmp_path / "pool" / "study.json").read_text())["sessions"][0]["executor"] == "2 processes"
     expected = {k: v for k, v in by_key(lines_of(reference)).items() if k[0] == "tunnel" and k[1] in ("cc-pomcp", "m2")}
     assert by_key(result.lines) == expected
@@ -297,8 +298,8 @@ def test_dask_local_cluster_gives_the_same_runs(study, tmp_path):
     spec = small_spec(envs=("training",), configs=("cc-pomcp", "pomcp", "m1"), runs=2)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
                                   dashboard_address=None) as cluster:
-        result = run_study(spec, tmp_path / "dask", dask=cluster.scheduler_address, progress=False,
-                           log=lambda _: None, figures=False)
+        result = run_study(spec, tmp_path / "dask", StudyOptions(dask=cluster.scheduler_address, progress=False,
+                           log=lambda _: None, figures=False))
     expected = {k: v for k, v in by_key(lines_of(reference)).items()
                 if k[0] == "training" and k[1] in spec.configs and k[2] < 2}
     assert by_key(result.lines) == expected
@@ -331,7 +332,7 @@ def test_a_variant_configuration_is_one_registry_entry(monkeypatch, tmp_path, ca
     monkeypatch.setitem(cfg._REGISTRY, tight.name, tight)
     monkeypatch.setitem(cfg._REGISTRY, wide.name, wide)
     spec = make_spec(["tunnel"], ["cc-pomcp", tight.name, wide.name], runs=2, seed=1, **SMALL)
-    result = run_study(spec, tmp_path / "v", jobs=1, progress=False, log=lambda _: None, figures=False)
+    result = run_study(spec, tmp_path / "v", StudyOptions(jobs=1, progress=False, log=lambda _: None, figures=False))
     manifest = json.loads((tmp_path / "v" / "study.json").read_text())
     assert manifest["params"]["tunnel"][tight.name]["c_hat"] == 0.02
     assert manifest["params"]["tunnel"][wide.name]["kappa"] == 50.0
@@ -423,7 +424,7 @@ def test_cli_small_study_and_list(tmp_path, capsys):
 def test_every_environment_at_paper_parameters(tmp_path):
     # About 10 s on 2 cores: every environment (St. Thomas's real map included) and planner, paper parameters.
     spec = make_spec(runs=3, seed=11)
-    result = run_study(spec, tmp_path / "paper", progress=False, log=lambda _: None)
+    result = run_study(spec, tmp_path / "paper", StudyOptions(progress=False, log=lambda _: None))
     assert len(result.lines) == 4 * 6 * 3
     assert {p.name for p in (tmp_path / "paper" / "figures").iterdir()} >= {"heatmap_stt-paper.png", "heatmap_stt-paper.pdf"}
     for m in result.metrics:

@@ -10,7 +10,7 @@ import pytest
 from test_study import small_spec
 from w2l_mission.cli import main
 from w2l_mission.errors import OutputError, W2LError
-from w2l_mission.sim.study import MANIFEST_NAME, RESULTS_NAME, ResultsWriter, read_results, run_study
+from w2l_mission.study import MANIFEST_NAME, RESULTS_NAME, ResultsWriter, StudyOptions, read_results, run_study
 
 QUIET = {"jobs": 1, "progress": False, "log": lambda _: None}
 
@@ -18,7 +18,7 @@ QUIET = {"jobs": 1, "progress": False, "log": lambda _: None}
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     outdir = tmp_path_factory.mktemp("files") / "out"
-    run_study(small_spec(runs=1, envs=("training",)), outdir, **QUIET)
+    run_study(small_spec(runs=1, envs=("training",)), outdir, StudyOptions(**QUIET))
     return outdir
 
 
@@ -28,7 +28,7 @@ def test_force_keeps_the_users_file_in_figures_and_replaces_the_studys(finished,
     outdir = Path(shutil.copytree(finished, tmp_path / "out"))
     (outdir / "figures" / "my_notes.txt").write_text("mine")
     (outdir / "figures" / "collision.png").write_bytes(b"old figure")
-    run_study(small_spec(runs=1, envs=("training",)), outdir, force=True, **QUIET)
+    run_study(small_spec(runs=1, envs=("training",)), outdir, StudyOptions(force=True, **QUIET))
     # Before, --force deleted the whole figures/ folder, the user's file with it.
     assert (outdir / "figures" / "my_notes.txt").read_text() == "mine"
     assert (outdir / "figures" / "collision.png").read_bytes() != b"old figure"
@@ -40,7 +40,7 @@ def test_force_without_figures_removes_the_previous_studys_figures_only(finished
 
     outdir = Path(shutil.copytree(finished, tmp_path / "out"))
     (outdir / "figures" / "my_notes.txt").write_text("mine")
-    run_study(small_spec(runs=1, envs=("training",)), outdir, force=True, figures=False, **QUIET)
+    run_study(small_spec(runs=1, envs=("training",)), outdir, StudyOptions(force=True, figures=False, **QUIET))
     assert sorted(p.name for p in (outdir / "figures").iterdir()) == ["my_notes.txt"]
 
 
@@ -106,7 +106,7 @@ def test_a_study_that_fails_before_it_starts_leaves_no_empty_folder(tmp_path, ca
 
 
 def test_a_full_disk_writing_study_json_is_one_line_saying_what_is_kept(tmp_path, capsys, monkeypatch):
-    import w2l_mission.sim.study as study
+    import w2l_mission.study.store as study
 
     def full(path, text):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))

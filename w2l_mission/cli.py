@@ -11,7 +11,7 @@ import os
 import sys
 
 from w2l_mission import __version__, signals
-from w2l_mission.errors import W2LError, printable
+from w2l_mission.errors import W2LError, display_path, printable
 
 SUBCOMMANDS = {
     "grid": "rasterize a mission's map layers into a planning grid and build the waypoint path",
@@ -77,8 +77,6 @@ def _command_named(argv: list[str]) -> str:
 
 
 def _os_error_line(exc: OSError) -> str:
-    from w2l_mission.config import display_path
-
     where = f"{display_path(exc.filename)}: " if exc.filename else ""
     return f"{where}{exc.strerror or exc}"
 

@@ -26,15 +26,9 @@ from typing import Any, Mapping
 from pyproj import CRS
 from pyproj.exceptions import CRSError
 
-from w2l_mission.errors import (
-    BYTES_PER_PARTICLE,
-    BYTES_PER_SIMULATION,
-    W2LError,
-    check_fits_memory,
-    input_error,
-    not_a_regular_file,
-)
-from w2l_mission.geo.s57 import DEFAULT_CLASS_ROLES, ROLES, object_class_codes
+from w2l_mission.errors import W2LError, display_path, input_error
+from w2l_mission.resources import BYTES_PER_PARTICLE, BYTES_PER_SIMULATION, check_fits_memory, not_a_regular_file
+from w2l_mission.s57 import DEFAULT_CLASS_ROLES, ROLES, object_class_codes
 from w2l_mission.params import (
     ERROR_SPECS,
     HORIZONS,
@@ -117,7 +111,7 @@ class LayerRef:
 class ChartSources:
     """The chart-based sources of a real map (docs/DESIGN.md §2.4): S-57 ENC cells and a bathymetry raster.
 
-    `class_roles` is the S-57 class -> role table (`geo.s57.DEFAULT_CLASS_ROLES` with the mission's
+    `class_roles` is the S-57 class -> role table (`s57.DEFAULT_CLASS_ROLES` with the mission's
     `enc_classes` over it); `depth_positive` says whether the raster holds depths ("down") or elevations
     ("up"), `depth_units` their unit where the mission says (else the raster's metadata does). A cell is a
     grounding hazard where the water is shallower than the vehicle's transit depth plus
@@ -199,16 +193,6 @@ class Mission:
     @property
     def synthetic(self) -> bool:
         return self.ascii is not None
-
-
-def display_path(path: str | Path | None) -> str:
-    """`path` relative to the working folder when under it: shorter, and what the user typed ('' for None)."""
-    if path is None:
-        return ""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 # --- small validators ---------------------------------------------------------------------------------

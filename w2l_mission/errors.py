@@ -1,7 +1,14 @@
-"""The one error type for bad user input.
+"""The error tree, and how an error reads on the terminal.
 
-Everything the user can get wrong (a mission file, a map layer, a parameter, an output folder) raises
-`W2LError`; the command line prints its message as a single line and exits non-zero, without a traceback.
+`W2LError` is the root: the command line prints its message as a single line and exits with its
+`exit_code`, without a traceback. Below it:
+
+- `MissionError` (also a `ValueError`): bad input -- a mission file, a map layer, a parameter, an output
+  folder. It carries `source` (the file, or the command-line option) and `field` (the key or column inside
+  it), and its message reads `source: field: what is wrong and the fix`.
+- `NoSchedule`: the input is valid, but no surfacing schedule can be exported (none meets the failure
+  budget, or the planner could not bring the vehicle to the goal).
+- `OutputError`: writing the outputs failed (disk full, permissions): not the input's fault, exit 1.
 """
 
 from __future__ import annotations
@@ -10,9 +17,50 @@ from pathlib import Path
 
 
 class W2LError(Exception):
-    """Bad input: the message names the file, the field and the fix."""
+    """An error the user can act on: the message says what and the fix."""
 
     exit_code = 2
+
+
+class MissionError(W2LError, ValueError):
+    """Bad input: `source` (the file or option) and `field` (the key inside it) say where, `detail` what."""
+
+    def __init__(self, detail: str, source: str | Path | None = None, field: str | None = None):
+        self.detail = detail
+        self.source = None if source in (None, "") else str(source)
+        self.field = field or None
+        super().__init__(": ".join([p for p in (self.source, self.field) if p] + [detail]))
+
+    def located(self, source: str | Path | None) -> "MissionError":
+        """This error naming `source` as its file, where it named none (a stage that does not know the
+        file raised it)."""
+        return self if self.source is not None or source in (None, "") else MissionError(self.detail, source,
+                                                                                          self.field)
+
+
+class NoSchedule(W2LError):
+    """No surfacing schedule to export: none meets the failure budget, or the planner found no way to the
+    goal. `source` names the planner (or the option) the schedule was asked of."""
+
+    def __init__(self, message: str, source: str | None = None):
+        self.source = source
+        super().__init__(message)
+
+
+class OutputError(W2LError):
+    """Writing the outputs failed (disk full, permissions, a read-only filesystem): not the input's fault,
+    so exit 1; the message names the file and says what was kept."""
+
+    exit_code = 1
+
+
+def input_error(source: str | Path | None, field: str | None, message: str) -> MissionError:
+    """A `MissionError` whose message reads `source: field: message`.
+
+    `source` is the file (or the command-line option) the bad value came from, `field` the key or column
+    inside it; either may be None when it does not apply.
+    """
+    return MissionError(message, source, field)
 
 
 def printable(text: str) -> str:
@@ -22,77 +70,18 @@ def printable(text: str) -> str:
                    (f"\\x{ord(char):02x}" if ord(char) < 0x100 else f"\\u{ord(char):04x}") for char in text)
 
 
-def input_error(source: str | Path | None, field: str | None, message: str) -> W2LError:
-    """Build a `W2LError` whose message reads `source: field: message`.
-
-    `source` is the file (or the command-line option) the bad value came from, `field` the key or column
-    inside it; either may be None when it does not apply.
-    """
-    parts = [str(p) for p in (source, field) if p not in (None, "")]
-    parts.append(message)
-    return W2LError(": ".join(parts))
-
-
-# Memory per unit of what a user can ask for in millions, at its peak: a belief particle (its cell, the
-# search's root state of 6 int64, the survivors' copy), a tree-search simulation (one node: visit counts,
-# two Q values and an edge per action), a Monte-Carlo run of the risk estimate (outcome, cause, surfacings,
-# progress, for the schedule and each baseline). Rounded up.
-BYTES_PER_PARTICLE = 128
-BYTES_PER_SIMULATION = 256
-BYTES_PER_RISK_RUN = 256
-# Refuse what would take more than this share of the memory the machine has free.
-MEMORY_SHARE = 0.5
-
-
-def available_memory_bytes() -> int | None:
-    """Memory the system can give without swapping (Linux MemAvailable), or None where unknown."""
-    import os
-
+def display_path(path: str | Path | None) -> str:
+    """`path` relative to the working folder when under it: shorter, and what the user typed ('' for None)."""
+    if path is None:
+        return ""
     try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def format_bytes(n: float) -> str:
-    """A byte count for a message: '13.8 EB', not '13818127534204049408.0 GB'."""
-    if n >= 1e21:
-        return "more than 1,000 EB"
-    for unit, size in (("EB", 1e18), ("PB", 1e15), ("TB", 1e12), ("GB", 1e9)):
-        if n >= size:
-            return f"{n / size:,.1f} {unit}"
-    return f"{n / 1e6:.0f} MB"
-
-
-def memory_limit_text(available: int) -> str:
-    """The limit a refusal applies, said as it is: a share of the free memory, not all of it."""
-    return (f"more than the {format_bytes(MEMORY_SHARE * available)} a command may take "
-            f"({100 * MEMORY_SHARE:g} % of the {format_bytes(available)} of memory free)")
-
-
-def check_fits_memory(count: int, bytes_each: int, source, field: str | None, what: str,
-                      available: int | None = -1) -> int:
-    """`count` unless `count` x `bytes_each` would not fit in the free memory (a MemoryError, or the
-    machine swapping for an hour, later): then a W2LError saying how many would fit."""
-    if available == -1:
-        available = available_memory_bytes()
-    need = int(count) * int(bytes_each)
-    if available is not None and need > MEMORY_SHARE * available:
-        most = max(1, int(MEMORY_SHARE * available // bytes_each))
-        raise input_error(source, field, f"{int(count):,} {what} would need about {format_bytes(need)} of memory, "
-                                         f"{memory_limit_text(available)}; give at most {most:,}")
-    return int(count)
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def check_whole(value, source: str, minimum: int, field: str | None = None) -> int:
-    """`value` as an int >= `minimum`, or a `W2LError` naming `source` (and `field`). bool is refused:
+    """`value` as an int >= `minimum`, or a `MissionError` naming `source` (and `field`). bool is refused:
     True as a count of runs is a bug upstream, not a number."""
     import numpy as np
 
@@ -101,32 +90,3 @@ def check_whole(value, source: str, minimum: int, field: str | None = None) -> i
     if value < minimum:
         raise input_error(source, field, f"must be >= {minimum}, got {value}")
     return int(value)
-
-
-def not_a_regular_file(path: str | Path) -> str | None:
-    """Why `path` cannot be read as an input file, or None when it is a regular file (after links). Asked before
-    opening: a FIFO with no writer would block the open for ever, /dev/zero would be read for ever."""
-    import os
-    import stat
-
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        return "does not exist"
-    except OSError as exc:
-        return f"cannot be opened ({exc.strerror})"
-    if stat.S_ISREG(mode):
-        return None
-    if stat.S_ISDIR(mode):
-        return "is a folder, not a file"
-    kind = next((name for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-                                         (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-                 if test(mode)), "not a plain file")
-    return f"is not a regular file ({kind})"
-
-
-class OutputError(W2LError):
-    """Writing the outputs failed (disk full, permissions, a read-only filesystem): not the input's fault,
-    so exit 1; the message names the file and says what was kept."""
-
-    exit_code = 1

@@ -28,7 +28,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from w2l_mission import signals
-from w2l_mission.errors import OutputError, input_error
+from w2l_mission.errors import OutputError, display_path, input_error
 
 _TEMP_RE = re.compile(r"^\.w2l-(\d+)-[0-9a-f]{8}\.part$")
 MARKER_NAME = ".w2l-mission-staging"
@@ -196,8 +196,6 @@ def _walk_files(root: Path) -> list[Path]:
 
 
 def _shown(path: Path) -> str:
-    from w2l_mission.config import display_path
-
     return display_path(path)
 
 

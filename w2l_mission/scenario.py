@@ -22,7 +22,7 @@ from typing import Mapping
 import numpy as np
 
 from w2l_mission.config import Mission, display_path, load_mission
-from w2l_mission.errors import W2LError, input_error
+from w2l_mission.errors import MissionError, W2LError, input_error
 from w2l_mission.geo import path as geopath
 from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.layers import read_area_layer, read_path_layer
@@ -135,9 +135,9 @@ def scenario_from_grid(name: str, grid: GridMap, start, goal, *, clearance_m: fl
                     navigation=navigation or NavigationParams(model="paper-grid"))
 
 
-def _prefixed(mission: Mission, exc: W2LError) -> W2LError:
-    """A path-stage error (which names the field: start, goal, path) prefixed with the mission file."""
-    return W2LError(f"{display_path(mission.source)}: {exc}") if mission.source else exc
+def _prefixed(mission: Mission, exc: MissionError) -> MissionError:
+    """A path-stage error (which names the field: start, goal, path) naming the mission file as its source."""
+    return exc.located(display_path(mission.source)) if mission.source else exc
 
 
 def _synthetic(mission: Mission):
@@ -187,13 +187,14 @@ def _real(mission: Mission):
                 uncertain.append((layer.geometries, ref.uncertainty_m, ref))
     chart = None
     if mission.chart.given:
-        from w2l_mission.geo.chart import no_depth_note, read_chart
+        from w2l_mission.geo.chart import hazard_cells, no_depth_note, read_chart
 
         chart = read_chart(mission.chart, mission.vehicle.transit_depth_m, spec.crs, spec.box,
                            display_path(mission.source))
         layers["land"].extend(chart.land)
         layers["no_surface"].extend(chart.no_surface)
-    grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name, chart=chart)
+    grid = build_grid(spec, layers["land"], layers["no_surface"], name=mission.name,
+                      hazard_kinds=None if chart is None else hazard_cells(spec, chart))
     if chart is not None:
         _check_depth_leaves_water(grid, chart, mission)
     if chart is not None and (note := no_depth_note(grid, grid.hazards, chart)):
@@ -212,7 +213,7 @@ def _real(mission: Mission):
                                                  "start")
             goal, _ = geopath.snap_to_navigable(grid, grid.lonlat_to_cell(*mission.goal), mission.snap_max_m,
                                                 "goal")
-        except W2LError as exc:
+        except MissionError as exc:
             raise _prefixed(mission, exc) from None
     # How far the waypoint is from the point the user gave (not cell centre to cell centre): what the
     # vehicle will actually be off by, measured the same way for a snapped point and a route's end.
@@ -242,7 +243,7 @@ def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), end
     from affine import Affine
 
     from w2l_mission.geo.accuracy import accuracy_raster, catzoc_zones, grow_by_accuracy, keep_clear
-    from w2l_mission.geo.rasterize import GridSpec, rasterize_classes
+    from w2l_mission.geo.rasterize import GridSpec, apply_hazards, rasterize_classes
 
     factor = max(1, math.ceil(mission.cell_size_m / mission.navigation.hazard_cell_m - 1e-9))
     notes = []
@@ -261,7 +262,7 @@ def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), end
                     width=spec.width * factor, crs=spec.crs, cell_size=spec.cell_size / factor)
     classes = rasterize_classes(fine, layers["land"], layers["no_surface"])
     if chart is not None:
-        from w2l_mission.geo.chart import apply_hazards, hazard_cells
+        from w2l_mission.geo.chart import hazard_cells
 
         apply_hazards(classes, hazard_cells(fine, chart))
     if uncertain or zones:
@@ -344,7 +345,7 @@ def build_scenario(mission: Mission) -> Scenario:
         else:
             # the paper's cell model moves one cell up, down, left or right: its route is the cells themselves
             path = geopath.astar_path(grid, start, goal, clearance_m=mission.clearance_m)
-    except W2LError as exc:
+    except MissionError as exc:
         raise _prefixed(mission, exc) from None
     direction = geopath.direction_field(grid.classes, path)
     return Scenario(name=mission.name, mission=mission, grid=grid, path=path, direction=direction,

@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-from w2l_mission.errors import (
-    BYTES_PER_PARTICLE,
-    BYTES_PER_RISK_RUN,
-    BYTES_PER_SIMULATION,
-    check_fits_memory,
-    check_whole,
-    input_error,
-)
+from w2l_mission.errors import check_whole, input_error
+from w2l_mission.resources import BYTES_PER_PARTICLE, BYTES_PER_RISK_RUN, BYTES_PER_SIMULATION, check_fits_memory
 
 
 def add_mission_argument(parser) -> None:

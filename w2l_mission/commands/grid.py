@@ -6,19 +6,14 @@ path) and `path.geojson` (the waypoint path as a line and its start and goal), a
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments
-from w2l_mission.config import display_path
-from w2l_mission.geo.grid import CLASS_NAMES, HAZARD_NAMES, GridMap
-from w2l_mission.outputs import OutputSet, write_text_atomic
-
-GRID_FILES = ("grid.tif", "grid.tif.aux.xml", "grid.qml", "grid.png", "path.geojson")
+from w2l_mission.errors import display_path
+from w2l_mission.geo.grid import CLASS_NAMES, HAZARD_NAMES
 
 
 def register(subparsers, help_text: str) -> None:
@@ -26,41 +21,6 @@ def register(subparsers, help_text: str) -> None:
     add_mission_argument(parser)
     add_output_arguments(parser, "grid.tif, grid.png and path.geojson")
     parser.set_defaults(handler=run)
-
-
-def path_geojson(grid: GridMap, path: np.ndarray, name: str, start_snap_m: float = 0.0,
-                 goal_snap_m: float = 0.0) -> dict:
-    """The path as GeoJSON: a LineString of cell centres and Points for start and goal.
-
-    Georeferenced grids give RFC 7946 lon/lat. Synthetic grids have no place on Earth: their coordinates are
-    the grid's own x/y (those of grid.tif), said so in the collection's `crs_note`.
-    """
-    rows, cols = path[:, 0], path[:, 1]
-    if grid.crs is not None:
-        x, y = grid.cell_to_lonlat(rows, cols)
-        digits = 7
-    else:
-        x, y = grid.cell_to_xy(rows, cols)
-        digits = 3
-    coords = [[round(float(a), digits), round(float(b), digits)] for a, b in zip(x, y)]
-    length_m = float(len(path) - 1) * grid.cell_size
-    features = [
-        {"type": "Feature",
-         "properties": {"name": f"{name} path", "kind": "path", "cells": int(len(path)),
-                        "length_m": length_m, "cell_size_m": grid.cell_size},
-         "geometry": {"type": "LineString", "coordinates": coords}},
-    ]
-    for kind, index, snap in (("start", 0, start_snap_m), ("goal", -1, goal_snap_m)):
-        features.append({
-            "type": "Feature",
-            "properties": {"name": f"{name} {kind}", "kind": kind, "row": int(rows[index]), "col": int(cols[index]),
-                           "snapped_m": round(float(snap), 1)},
-            "geometry": {"type": "Point", "coordinates": coords[index]},
-        })
-    collection = {"type": "FeatureCollection", "name": f"{name} path", "features": features}
-    if grid.crs is None:
-        collection["crs_note"] = "synthetic grid: coordinates are grid units (x = col, y = -row, times the cell size), not lon/lat"
-    return collection
 
 
 def _traffic_summary(scenario) -> list[str]:
@@ -100,32 +60,10 @@ def summary_lines(scenario, elapsed_s: float, outdir: Path) -> list[str]:
 
 
 def run(args) -> int:
-    from w2l_mission.geo.picture import save_map_png
-    from w2l_mission.geo.rasterize import write_geotiff
-    from w2l_mission.scenario import load_scenario, resolve_mission
+    from w2l_mission.app.grid import make_grid_files
 
-    began = time.perf_counter()
-    mission_path = resolve_mission(args.mission)
-    # Check the output folder first: a refusal there should not cost the user the whole build.
-    outputs = OutputSet(args.output, force=args.force, own=GRID_FILES)
-    scenario = load_scenario(mission_path)
-    for note in scenario.notes:
-        print(f"note: {note}", file=sys.stderr)
-    grid = scenario.grid
-    given = {}
-    if scenario.mission is not None and scenario.mission.start is not None:
-        given = {"start_given": grid.lonlat_to_xy(*scenario.mission.start),
-                 "goal_given": grid.lonlat_to_xy(*scenario.mission.goal)}
-    title = f"{scenario.name}: {grid.height} x {grid.width} cells of {grid.cell_size:g} m, path {len(scenario.path)} cells " \
-            f"({scenario.path_length_m / 1000:.2f} km)"
-    collection = path_geojson(grid, scenario.path, scenario.name, scenario.start_snap_m, scenario.goal_snap_m)
-    # The three files appear together or not at all (a failed picture must not leave a new grid.tif
-    # beside the previous run's picture and path).
-    with outputs as folder:
-        write_geotiff(grid, folder / "grid.tif")
-        save_map_png(grid, folder / "grid.png", scenario.path, title=title, traffic=scenario.traffic, **given)
-        write_text_atomic(folder / "path.geojson", json.dumps(collection, indent=1) + "\n")
-    outdir = outputs.target
-    for line in summary_lines(scenario, time.perf_counter() - began, outdir):
+    outcome = make_grid_files(args.mission, args.output, force=args.force,
+                              note=lambda text: print(f"note: {text}", file=sys.stderr))
+    for line in summary_lines(outcome.scenario, outcome.elapsed_s, outcome.outdir):
         print(line)
     return 0

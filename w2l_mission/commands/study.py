@@ -57,7 +57,8 @@ def register(subparsers, help_text: str) -> None:
 
 def handle(args) -> int:
     from w2l_mission.sim.configs import CONFIGS
-    from w2l_mission.sim.study import DEFAULT_RUNS, make_spec, replay_command, run_study, spec_from_manifest
+    from w2l_mission.app.study import StudyRequest, run_study_job
+    from w2l_mission.study import StudyOptions, replay_command
 
     if args.list_planners:
         for name, config in CONFIGS.items():
@@ -79,22 +80,13 @@ def handle(args) -> int:
     if not timeout > 0:
         raise input_error("--dask-timeout", None, f"must be > 0, got {args.dask_timeout}")
 
-    # On --resume the options not given come from the study's own record; given ones must match it
-    # (run_study says which differs).
-    stored = spec_from_manifest(args.output) if args.resume else None
-    if stored is not None:
-        base = {"envs": list(stored.envs), "configs": list(stored.configs), "runs": stored.runs,
-                "seed": stored.seed, "simulations": stored.simulations, "particles": stored.particles}
-        given = {k: (base[k] if v is None else v) for k, v in given.items()}
-    else:
-        given["runs"] = DEFAULT_RUNS if given["runs"] is None else given["runs"]
-        given["seed"] = 0 if given["seed"] is None else given["seed"]
-    spec = make_spec(**given)
     command = "w2l study " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["study"] else None
-    result = run_study(spec, args.output, jobs=jobs, dask=args.dask, dask_timeout_s=timeout, resume=args.resume,
-                       force=args.force, progress=args.progress, figures=args.figures, command=command)
-    if len(result.lines) < spec.runs * len(spec.envs) * len(spec.configs):
+    options = StudyOptions(jobs=jobs, dask=args.dask, dask_timeout_s=timeout, resume=args.resume, force=args.force,
+                           progress=args.progress, figures=args.figures, command=command)
+    outcome = run_study_job(StudyRequest(output=args.output, **given, options=options))
+    if not outcome.complete:
         return 1
+    result, spec = outcome.result, outcome.result.spec
     print(f"study: {len(result.lines)} runs ({result.executed} now, {result.resumed} resumed) in "
           f"{result.wall_s:.1f} s; summary in {result.outdir / 'summary.md'}")
     for m in result.metrics:

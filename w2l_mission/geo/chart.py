@@ -3,7 +3,7 @@ the same roles as the vector layers (land, no-surface) plus grounding hazards, w
 
 An ENC cell is read through GDAL's S57 driver (pyogrio), with its update files applied (`UPDATES=APPLY`) and
 each checked to have been: GDAL skips a corrupt one silently. Each object class plays the role the mission's
-class table gives it (`geo.s57.DEFAULT_CLASS_ROLES`, overridden by `[map] enc_classes`), whatever geometry it
+class table gives it (`s57.DEFAULT_CLASS_ROLES`, overridden by `[map] enc_classes`), whatever geometry it
 is charted with: points and lines are buffered by `point_hazard_radius_m` (or the feature's larger RADIUS).
 Water is too shallow where it is shallower than the vehicle's transit depth plus the under-keel clearance: a
 depth area (DEPARE, DRGARE) whose minimum depth DRVAL1 is under that, or unknown; a point hazard (OBSTRN,
@@ -26,10 +26,11 @@ import pyogrio
 import shapely
 from pyproj import CRS, Transformer
 
-from w2l_mission.config import DEPTH_UNITS, ChartSources, LayerRef, display_path
-from w2l_mission.errors import W2LError, input_error
-from w2l_mission.geo.grid import LAND, NO_DEPTH_DATA, POINT_HAZARD, SHALLOW
+from w2l_mission.config import DEPTH_UNITS, ChartSources, LayerRef
+from w2l_mission.errors import W2LError, display_path, input_error
+from w2l_mission.geo.grid import NO_DEPTH_DATA, POINT_HAZARD, SHALLOW
 from w2l_mission.geo.layers import _PYOGRIO_ERRORS, _error, _one_line, _polygonal_part, _reproject
+from w2l_mission.geo.rasterize import burn
 
 # What the chart needs to be a chart of the mission's sea: at least one of these roles among its layers.
 REQUIRED_ROLES = ("land", "depth_area")
@@ -256,8 +257,6 @@ def hazard_cells(spec, chart: Chart) -> np.ndarray:
     """int8 (H, W) on `spec` (the grid or the finer collision raster): SHALLOW, POINT_HAZARD, NO_DEPTH_DATA or 0.
 
     Point hazards win over shallow areas in the picture (they are what a mariner looks for); both block."""
-    from w2l_mission.geo.rasterize import burn
-
     kinds = np.zeros((spec.height, spec.width), dtype=np.int8)
     if chart.sources.depth is not None:
         shallow, missing = depth_masks(spec, chart)
@@ -266,14 +265,6 @@ def hazard_cells(spec, chart: Chart) -> np.ndarray:
     kinds[burn(spec, chart.unsurveyed)] = NO_DEPTH_DATA
     kinds[burn(spec, chart.shallow)] = SHALLOW
     kinds[burn(spec, chart.point_hazards)] = POINT_HAZARD
-    return kinds
-
-
-def apply_hazards(classes: np.ndarray, kinds: np.ndarray) -> np.ndarray:
-    """Block the hazard cells in `classes` (in place) and return the kinds left where there is no land
-    already: a grounding hazard is a grounding, whatever the cell was."""
-    kinds = np.where(classes == LAND, 0, kinds).astype(np.int8)
-    classes[kinds != 0] = LAND
     return kinds
 
 
@@ -408,8 +399,6 @@ def depth_masks(spec, chart: Chart) -> tuple[np.ndarray, np.ndarray]:
 def no_depth_note(grid, kinds: np.ndarray, chart: Chart) -> str:
     """The report of the water cells the bathymetry has no data for ('' when none; an unsurveyed area of the
     chart is no fault of the raster's)."""
-    from w2l_mission.geo.rasterize import burn
-
     if chart.sources.depth is None:
         return ""
     missing = (kinds == NO_DEPTH_DATA) & ~burn(grid, chart.unsurveyed)

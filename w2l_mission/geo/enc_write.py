@@ -24,7 +24,7 @@ from pathlib import Path
 import pyogrio
 import shapely
 
-from w2l_mission.geo.s57 import object_class_codes
+from w2l_mission.s57 import object_class_codes
 
 # S-57 record names of the vector primitives (IHO S-57 Edition 3.1, part 3, 7.2.1.1)
 RCNM_VI, RCNM_VC, RCNM_VE = 110, 120, 130

@@ -27,8 +27,9 @@ import shapely
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
-from w2l_mission.config import LayerRef, display_path
-from w2l_mission.errors import W2LError, input_error, not_a_regular_file
+from w2l_mission.config import LayerRef
+from w2l_mission.errors import W2LError, display_path, input_error
+from w2l_mission.resources import not_a_regular_file
 
 # Extensions pyogrio/GDAL read for us, by driver. `.zip` is a zipped Shapefile (GDAL's /vsizip/).
 FORMATS = {

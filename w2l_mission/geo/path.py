@@ -15,7 +15,7 @@ from numba import njit
 from scipy import ndimage
 from shapely.geometry import LineString
 
-from w2l_mission.errors import W2LError
+from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import DOWN, LAND, LEFT, NO_DIRECTION, RIGHT, STEPS, UP, GridMap
 
 # How much a cell right against land costs on top of the unit step, relative to one clear of it: large
@@ -62,17 +62,17 @@ def snap_to_navigable(grid: GridMap, cell, max_distance_m: float, what: str) -> 
     """
     row, col = int(cell[0]), int(cell[1])
     if not bool(grid.in_bounds(row, col)):
-        raise W2LError(f"{what}: {_describe_cell(grid, (row, col))} lies outside the map bounds; widen the bounds")
+        raise input_error(None, what, f"{_describe_cell(grid, (row, col))} lies outside the map bounds; widen the bounds")
     land = grid.classes == LAND
     if land.all():
-        raise W2LError(f"{what}: the map has no navigable water at all; check the land layer and the bounds")
+        raise input_error(None, what, "the map has no navigable water at all; check the land layer and the bounds")
     if not land[row, col]:
         return (row, col), 0.0
     distance, (rows, cols) = ndimage.distance_transform_edt(land, return_indices=True)
     moved_m = float(distance[row, col]) * grid.cell_size
     if moved_m > max_distance_m:
-        raise W2LError(
-            f"{what}: {_describe_cell(grid, (row, col))} is on land {moved_m:.0f} m from the nearest water, "
+        raise input_error(
+            None, what, f"{_describe_cell(grid, (row, col))} is on land {moved_m:.0f} m from the nearest water, "
             f"more than snap_max_m = {max_distance_m:.0f} m; move the point into water or raise snap_max_m"
         )
     return (int(rows[row, col]), int(cols[row, col])), moved_m
@@ -84,8 +84,8 @@ def _check_connected(grid: GridMap, start, goal) -> None:
     if start_label != goal_label:
         start_cells = int(np.count_nonzero(labels == start_label))
         goal_cells = int(np.count_nonzero(labels == goal_label))
-        raise W2LError(
-            f"goal unreachable: the goal {_describe_cell(grid, goal)} lies in a body of water of "
+        raise input_error(
+            None, None, f"goal unreachable: the goal {_describe_cell(grid, goal)} lies in a body of water of "
             f"{goal_cells} cells cut off by land from the start's body of water ({start_cells} cells); "
             "widen the bounds, use smaller cells, or check the land layer"
         )
@@ -96,11 +96,11 @@ def _checked_ends(grid: GridMap, start, goal) -> tuple[tuple[int, int], tuple[in
     start, goal = (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
     for what, cell in (("start", start), ("goal", goal)):
         if not bool(grid.in_bounds(*cell)) or grid.classes[cell] == LAND:
-            raise W2LError(f"{what}: {_describe_cell(grid, cell)} is not navigable water")
+            raise input_error(None, what, f"{_describe_cell(grid, cell)} is not navigable water")
     if start == goal:
         # caught here: a one-cell path would fail deep inside, in an internal "(N, 2) array" message
-        raise W2LError(f"goal: is in the same cell as the start ({_describe_cell(grid, goal)}); a mission needs start "
-                       "and goal at least one cell apart")
+        raise input_error(None, "goal", f"is in the same cell as the start ({_describe_cell(grid, goal)}); a mission "
+                                        "needs start and goal at least one cell apart")
     _check_connected(grid, start, goal)
     return start, goal
 
@@ -286,7 +286,7 @@ def any_angle_route(grid: GridMap, start, goal, clearance_m: float = 0.0) -> np.
     cost = clearance_cost(grid, clearance_m)
     vertices = _theta_star(cost, start[0], start[1], goal[0], goal[1])
     if len(vertices) == 0:   # _check_connected passed: the water joins only through diagonal corners
-        raise W2LError(f"goal unreachable: the water between the start {_describe_cell(grid, start)} and the goal "
+        raise input_error(None, None, f"goal unreachable: the water between the start {_describe_cell(grid, start)} and the goal "
                        f"{_describe_cell(grid, goal)} joins only where two land cells meet at a corner; use "
                        "smaller cells or check the land layer")
     return _pull_string(cost, vertices)
@@ -361,13 +361,13 @@ def rasterize_path_line(grid: GridMap, line, source: str = "path") -> np.ndarray
     """
     coords = np.asarray(line.coords, dtype=float)[:, :2]
     if len(coords) < 2:
-        raise W2LError(f"{source}: the path line needs at least two vertices")
+        raise input_error(source, None, "the path line needs at least two vertices")
     samples = np.concatenate([coords[:1]] + [segment_samples(grid, a, b)[1:] for a, b in zip(coords[:-1], coords[1:])])
     rows, cols = grid.xy_to_cell(samples[:, 0], samples[:, 1])
     cells: list[tuple[int, int]] = []
     for row, col in zip(rows.tolist(), cols.tolist()):
         if not bool(grid.in_bounds(row, col)):
-            raise W2LError(f"{source}: the path line leaves the map bounds near row {row}, col {col}; widen the bounds")
+            raise input_error(source, None, f"the path line leaves the map bounds near row {row}, col {col}; widen the bounds")
         if cells and (row, col) == cells[-1]:
             continue
         if cells and abs(row - cells[-1][0]) + abs(col - cells[-1][1]) == 2:
@@ -380,14 +380,14 @@ def rasterize_path_line(grid: GridMap, line, source: str = "path") -> np.ndarray
     on_land = grid.classes[path[:, 0], path[:, 1]] == LAND
     if on_land.any():
         first = path[np.argmax(on_land)]
-        raise W2LError(f"{source}: the path line crosses land at {_describe_cell(grid, first)}; route it through water")
+        raise input_error(source, None, f"the path line crosses land at {_describe_cell(grid, first)}; route it through water")
     if len(path) < 2:
-        raise W2LError(f"{source}: the path line lies within one cell ({_describe_cell(grid, path[0])}); give a line "
+        raise input_error(source, None, f"the path line lies within one cell ({_describe_cell(grid, path[0])}); give a line "
                        "from start to goal at least one cell long")
     _, first_index, counts = np.unique(path, axis=0, return_index=True, return_counts=True)
     if (counts > 1).any():
         repeated = path[np.sort(first_index[counts > 1])[0]]
-        raise W2LError(f"{source}: the path line passes {_describe_cell(grid, repeated)} twice; give a line that does not cross itself")
+        raise input_error(source, None, f"the path line passes {_describe_cell(grid, repeated)} twice; give a line that does not cross itself")
     return path
 
 

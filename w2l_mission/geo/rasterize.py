@@ -1,4 +1,5 @@
-"""Vector layers -> the planning grid (docs/DESIGN.md §2, §9: geo.grid), its memory guard and its GeoTIFF.
+"""Vector layers -> the planning grid (docs/DESIGN.md §2, §9: geo.grid) and its memory guard (the grid's
+GeoTIFF is written by `export.grid_files`).
 
 Rasterizing is conservative on purpose: a cell is LAND if land touches it anywhere (`all_touched=True`), not
 only if land covers its centre, because a path through a cell that is half land would run the vehicle
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import rasterio
@@ -18,10 +18,9 @@ import rasterio.features
 from affine import Affine
 from pyproj import CRS, Transformer
 
-from w2l_mission.config import display_path
-from w2l_mission.errors import MEMORY_SHARE, available_memory_bytes, format_bytes, input_error, memory_limit_text
-from w2l_mission.geo.grid import CLASS_NAMES, LAND, NO_SURFACE, WATER, GridMap
-from w2l_mission.outputs import atomic_path, write_text_atomic
+from w2l_mission.errors import display_path, input_error
+from w2l_mission.geo.grid import LAND, NO_SURFACE, WATER, GridMap
+from w2l_mission.resources import MEMORY_SHARE, available_memory_bytes, format_bytes, memory_limit_text
 
 # Bytes per cell, at the peak of building a scenario: numpy arrays (the rasterized masks, the classes, A*'s
 # cost, best-cost, parent and done arrays, the distance transforms for clearance and snapping with their
@@ -173,72 +172,18 @@ def check_layer_coverage(spec: GridSpec, layer) -> int:
     return cells
 
 
-def build_grid(spec: GridSpec, land, no_surface, name: str = "", chart=None) -> GridMap:
-    """The planning grid; with a `geo.chart.Chart`, its grounding hazards are LAND and named in `hazards`."""
-    classes = rasterize_classes(spec, land, no_surface)
-    hazards = None
-    if chart is not None:
-        from w2l_mission.geo.chart import apply_hazards, hazard_cells
+def apply_hazards(classes: np.ndarray, kinds: np.ndarray) -> np.ndarray:
+    """Block the hazard cells in `classes` (in place) and return the kinds left where there is no land
+    already: a grounding hazard is a grounding, whatever the cell was."""
+    kinds = np.where(classes == LAND, 0, kinds).astype(np.int8)
+    classes[kinds != 0] = LAND
+    return kinds
 
-        hazards = apply_hazards(classes, hazard_cells(spec, chart))
+
+def build_grid(spec: GridSpec, land, no_surface, name: str = "", hazard_kinds: np.ndarray | None = None) -> GridMap:
+    """The planning grid; with `hazard_kinds` (a chart's `geo.chart.hazard_cells` on `spec`), its grounding
+    hazards are LAND and named in `hazards`."""
+    classes = rasterize_classes(spec, land, no_surface)
+    hazards = None if hazard_kinds is None else apply_hazards(classes, hazard_kinds)
     return GridMap(classes=classes, transform=spec.transform, crs=spec.crs, cell_size=spec.cell_size, name=name,
                    hazards=hazards)
-
-
-def _category_names_aux_xml() -> str:
-    """GDAL's PAM sidecar (`grid.tif.aux.xml`) with the band's category names: entry i names pixel value i.
-    A GeoTIFF has no place of its own for them, so GDAL, and QGIS through it, reads them from here."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.Element("PAMDataset")
-    band = ET.SubElement(root, "PAMRasterBand", band="1")
-    names = ET.SubElement(band, "CategoryNames")
-    for value in range(max(CLASS_NAMES) + 1):
-        ET.SubElement(names, "Category").text = CLASS_NAMES.get(value, "")
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
-
-
-def _qgis_style_qml() -> str:
-    """A QGIS layer style (`grid.qml`): the paletted renderer with each class's value, colour and name. QGIS
-    loads a .qml with the raster's name as the layer's default style, so the legend reads water / land /
-    no-surface rather than 0 / 1 / 2."""
-    import xml.etree.ElementTree as ET
-
-    root = ET.Element("qgis", version="3.28.0", styleCategories="Symbology")
-    pipe = ET.SubElement(root, "pipe")
-    renderer = ET.SubElement(pipe, "rasterrenderer", type="paletted", band="1", opacity="1",
-                             alphaBand="-1", nodataColor="")
-    palette = ET.SubElement(renderer, "colorPalette")
-    for value, name in CLASS_NAMES.items():
-        r, g, b = CLASS_COLOURS[value]
-        ET.SubElement(palette, "paletteEntry", value=str(value), color=f"#{r:02x}{g:02x}{b:02x}", alpha="255",
-                      label=name)
-    ET.indent(root)
-    return "<!DOCTYPE qgis PUBLIC 'http://mrcc.com/qgis.dtd' 'SYSTEM'>\n" + ET.tostring(root, encoding="unicode") + "\n"
-
-
-def write_geotiff(grid: GridMap, destination: str | Path) -> Path:
-    """The classes as a one-band uint8 GeoTIFF with CRS, transform, a colour table and the class names.
-
-    The class names are where GIS software shows them: GDAL category names in `<name>.aux.xml` (read by any
-    GDAL-based tool), a QGIS style `<stem>.qml` beside it (QGIS's legend), and the band's metadata (CLASS_0 =
-    water, ...) and description inside the file.
-    """
-    destination = Path(destination)
-    profile = dict(driver="GTiff", height=grid.height, width=grid.width, count=1, dtype="uint8",
-                   transform=grid.transform, compress="deflate")
-    if grid.crs is not None:
-        profile["crs"] = rasterio.crs.CRS.from_wkt(grid.crs.to_wkt())
-    with atomic_path(destination) as tmp:
-        with rasterio.open(tmp, "w", **profile) as dst:
-            dst.write(grid.classes.astype(np.uint8), 1)
-            dst.write_colormap(1, {value: (*rgb, 255) for value, rgb in CLASS_COLOURS.items()})
-            dst.set_band_description(1, "class: " + ", ".join(f"{v}={n}" for v, n in CLASS_NAMES.items()))
-            dst.update_tags(1, **{f"CLASS_{v}": n for v, n in CLASS_NAMES.items()})
-            dst.update_tags(GRID_NAME=grid.name, CELL_SIZE_M=f"{grid.cell_size:g}",
-                            CLASSES=", ".join(f"{v}={n}" for v, n in CLASS_NAMES.items()),
-                            SOFTWARE="w2l-mission")
-    write_text_atomic(destination.with_name(destination.name + ".aux.xml"), _category_names_aux_xml())
-    write_text_atomic(destination.with_suffix(".qml"), _qgis_style_qml())
-    return destination

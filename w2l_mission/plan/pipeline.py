@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from w2l_mission.errors import W2LError, check_whole
+from w2l_mission.errors import NoSchedule, check_whole, input_error
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS
 from w2l_mission.plan.candidates import RouteChoice, choose_route
@@ -177,6 +177,106 @@ def _summary(scenario, auv, policy: str, risk: RiskEstimate, schedule, every_k: 
                          every_k=int(every_k))
 
 
+@dataclass(frozen=True)
+class Certifier:
+    """Certifies fixed schedules of one model against one budget: `runs` executions doubled up to `max_runs`,
+    every schedule with the same `seed` (common random numbers make their differences less noisy)."""
+
+    auv: object
+    n_points: int
+    c_hat: float
+    runs: int
+    max_runs: int
+    seed: int
+    max_steps: int
+
+    def check(self, schedule, policy: str) -> Certified:
+        return certify(self.auv, self.n_points, schedule, self.c_hat, policy=policy, runs=self.runs,
+                       max_runs=self.max_runs, seed=self.seed, max_steps=self.max_steps)
+
+
+def _check_counts(runs: int, online_runs: int, max_runs: int) -> None:
+    check_whole(runs, "--runs", 1)
+    check_whole(online_runs, "--online-runs", 0)
+    check_whole(max_runs, "--max-runs", 1)
+    if max_runs < runs:
+        raise input_error("--max-runs", None, f"must be at least --runs ({runs}), got {max_runs}")
+
+
+def _planner_and_params(scenario, label: str, params):
+    """(the base planner, its parameters on this scenario): `params` given replaces the configuration's. The
+    optimal planner runs no search; its budget is the mission's CC-POMCP c_hat."""
+    if label == OPTIMAL:
+        _config, default_params = scenario_params(scenario, "cc-pomcp")
+        return OPTIMAL, default_params if params is None else resolve_params("cc-pomcp", params)
+    config, default_params = scenario_params(scenario, label)
+    return config.planner, default_params if params is None else resolve_params(config.planner, params)
+
+
+def _nominal_schedule(auv, scenario, planner: str, label: str, params, *, seed: int, keep_particles: bool,
+                      max_steps: int, progress, timings: dict) -> tuple[RunRecord, list[int], dict]:
+    """The planner's schedule along its nominal run, the run, and what its belief predicts for the schedule;
+    `NoSchedule` where the run does not reach the goal or surfaces in a no-surface zone."""
+    t0 = time.perf_counter()
+    record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
+                       keep_particles=keep_particles, name=scenario.name, max_steps=max_steps, nominal=True,
+                       progress=(lambda t, n: progress("nominal run", t, n)) if progress else None)
+    timings["nominal_run_s"] = time.perf_counter() - t0
+    if record.outcome != "goal":
+        cause = f" ({record.failure_cause})" if record.failure_cause else ""
+        raise NoSchedule(f"{label} did not bring the vehicle to the goal even when every move goes as commanded: "
+                         f"{record.outcome}{cause} after {record.steps} steps; no schedule to export. Raise "
+                         "model.max_steps, or give the planner more simulations or a route with more room", label)
+    schedule = schedule_from_record(record)
+    t0 = time.perf_counter()
+    predicted = belief_prediction(auv, schedule, params, runs=PREDICTION_RUNS, seed=seed, max_steps=max_steps)
+    timings["prediction_s"] = time.perf_counter() - t0
+    cells = nearest_cells(auv.point_cells(schedule))
+    in_zone = [i for i, cell in zip(schedule, cells) if scenario.grid.classes[tuple(cell)] == NO_SURFACE]
+    if in_zone:
+        raise NoSchedule(f"{label} scheduled a surfacing inside a no-surface zone (decision point {in_zone[0]}); "
+                         "refusing to export it. Give the planner more simulations or particles", label)
+    return record, schedule, predicted
+
+
+def _optimal_export(optimum: Optimum, c_hat: float) -> tuple[list[int], Certified, dict]:
+    """The optimal planner's schedule: the optimum itself, or `NoSchedule` where none certifies."""
+    if optimum.schedule is None:
+        raise NoSchedule(f"optimal: no fixed schedule of the route's decision points certifies within the budget "
+                         f"c_hat = {c_hat:g} (tried {', '.join(str(t['fixes']) for t in optimum.tried)} fixes); "
+                         "raise c_hat in [planner.cc-pomcp], or plan a route with more room from land", OPTIMAL)
+    schedule, cert = list(optimum.schedule), optimum.certified
+    repair = {"actions": [], "note": "the optimal schedule itself (certified by the full Monte-Carlo)",
+              "export": {"source": "optimum", "why": "the optimal fixed schedule was asked for",
+                         "fixes": len(schedule), "p_fail": cert.risk.p_fail}}
+    return schedule, cert, repair
+
+
+def _compared_policies(scenario, auv, label: str, cert: Certified, schedule, *, runs: int, seed: int,
+                       max_steps: int, progress) -> list[PolicySummary]:
+    """The exported schedule's summary, then no planned fix and the static policies evaluated alike."""
+    policies = [(NO_PLANNED_FIX, [], 0)]
+    policies += [(name, None, k) for name, k in STATIC_PLANNERS.items()]
+    summaries = [_summary(scenario, auv, label, cert.risk, schedule)]
+    for done, (name, sched, k) in enumerate(policies):
+        if progress:
+            progress("Monte-Carlo risk", done, len(policies))
+        # The same seed for every policy: common random numbers make their differences less noisy.
+        risk = estimate_risk(auv, auv.n_points, policy=name, schedule=sched, every_k=k, runs=runs,
+                             seed=seed, max_steps=max_steps)
+        summaries.append(_summary(scenario, auv, name, risk, sched, k))
+    if progress:
+        progress("Monte-Carlo risk", len(policies), len(policies))
+    return summaries
+
+
+def _review_executions(auv, schedule, *, runs: int, seed: int, max_steps: int) -> list:
+    """Some executions of the schedule for the review, failing ones first, in cell coordinates."""
+    return [replace(e, true=auv.slot_cells(e.true), dead_reckoned=auv.slot_cells(e.dead_reckoned))
+            for e in sample_executions(auv, auv.n_points, schedule, runs=min(runs, 500), seed=seed,
+                                       max_steps=max_steps)]
+
+
 def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int = 1000, params=None,
               keep_particles: bool = True, progress=None, max_runs: int = DEFAULT_MAX_RUNS,
               leg_runs: int = 2000, online_runs: int = 0) -> PlanResult:
@@ -192,24 +292,10 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
 
     `progress(stage, done, total)` is called as the work advances (for a progress bar).
     """
-    check_whole(runs, "--runs", 1)
-    check_whole(online_runs, "--online-runs", 0)
-    check_whole(max_runs, "--max-runs", 1)
-    if max_runs < runs:
-        raise W2LError(f"--max-runs: must be at least --runs ({runs}), got {max_runs}")
-    label = planner
-    timings = {}
-    if planner == OPTIMAL:
-        # The optimal planner runs no search; the budget is the mission's CC-POMCP c_hat.
-        _config, default_params = scenario_params(scenario, "cc-pomcp")
-        planner = OPTIMAL
-        params = default_params if params is None else resolve_params("cc-pomcp", params)
-    else:
-        config, default_params = scenario_params(scenario, label)
-        planner = config.planner
-        params = default_params if params is None else resolve_params(planner, params)
+    _check_counts(runs, online_runs, max_runs)
+    label, timings = planner, {}
+    planner, params = _planner_and_params(scenario, label, params)
     risk_seed = derived_seed(seed, RISK_STREAM)
-    c_hat = float(params.c_hat)
     if progress:
         progress("optimal schedule", 0, 1)
     # the route first: the candidates are compared by mission time at their optimum, the chosen one's is the
@@ -220,61 +306,23 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     timings["optimum_s"] = route_choice.candidates[route_choice.chosen].optimum_s
     timings["route_choice_s"] = time.perf_counter() - t0 - timings["optimum_s"]
     auv = build_auv_model(scenario, params)
-    n_points = auv.n_points
-    max_steps = default_max_steps(n_points, scenario.model)
+    max_steps = default_max_steps(auv.n_points, scenario.model)
+    certifier = Certifier(auv, auv.n_points, float(params.c_hat), runs=runs, max_runs=max_runs, seed=risk_seed,
+                          max_steps=max_steps)
     record = predicted = None
-    if planner != OPTIMAL:
-        t0 = time.perf_counter()
-        record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
-                           keep_particles=keep_particles, name=scenario.name, max_steps=max_steps, nominal=True,
-                           progress=(lambda t, n: progress("nominal run", t, n)) if progress else None)
-        timings["nominal_run_s"] = time.perf_counter() - t0
-        if record.outcome != "goal":
-            cause = f" ({record.failure_cause})" if record.failure_cause else ""
-            raise W2LError(f"{label} did not bring the vehicle to the goal even when every move goes as commanded: "
-                           f"{record.outcome}{cause} after {record.steps} steps; no schedule to export. Raise "
-                           "model.max_steps, or give the planner more simulations or a route with more room")
-        schedule = schedule_from_record(record)
-        t0 = time.perf_counter()
-        predicted = belief_prediction(auv, schedule, params, runs=PREDICTION_RUNS, seed=seed, max_steps=max_steps)
-        timings["prediction_s"] = time.perf_counter() - t0
-        cells = nearest_cells(auv.point_cells(schedule))
-        in_zone = [i for i, cell in zip(schedule, cells) if scenario.grid.classes[tuple(cell)] == NO_SURFACE]
-        if in_zone:
-            raise W2LError(f"{label} scheduled a surfacing inside a no-surface zone (decision point {in_zone[0]}); "
-                           "refusing to export it. Give the planner more simulations or particles")
-
     if planner == OPTIMAL:
-        if optimum.schedule is None:
-            raise W2LError(f"optimal: no fixed schedule of the route's decision points certifies within the budget "
-                           f"c_hat = {c_hat:g} (tried {', '.join(str(t['fixes']) for t in optimum.tried)} fixes); "
-                           "raise c_hat in [planner.cc-pomcp], or plan a route with more room from land")
-        schedule, cert = list(optimum.schedule), optimum.certified
-        repair = {"actions": [], "note": "the optimal schedule itself (certified by the full Monte-Carlo)",
-                  "export": {"source": "optimum", "why": "the optimal fixed schedule was asked for",
-                             "fixes": len(schedule), "p_fail": cert.risk.p_fail}}
+        schedule, cert, repair = _optimal_export(optimum, certifier.c_hat)
     else:
+        record, schedule, predicted = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,
+                                                        keep_particles=keep_particles, max_steps=max_steps,
+                                                        progress=progress, timings=timings)
         t0 = time.perf_counter()
-        schedule, cert, repair = tighten(auv, n_points, label, schedule, optimum, c_hat, runs=runs,
-                                         max_runs=max_runs, seed=risk_seed, max_steps=max_steps)
-        schedule, cert, repair["export"] = best_certified(auv, n_points, label, schedule, cert, optimum, c_hat,
-                                                          runs=runs, max_runs=max_runs, seed=risk_seed,
-                                                          max_steps=max_steps)
+        schedule, cert, repair = tighten(certifier, label, schedule, optimum)
+        schedule, cert, repair["export"] = best_certified(certifier, label, schedule, cert, optimum)
         timings["certify_s"] = time.perf_counter() - t0
-
-    policies = [(NO_PLANNED_FIX, [], 0)]
-    policies += [(name, None, k) for name, k in STATIC_PLANNERS.items()]
-    summaries = [_summary(scenario, auv, label, cert.risk, schedule)]
     t0 = time.perf_counter()
-    for done, (name, sched, k) in enumerate(policies):
-        if progress:
-            progress("Monte-Carlo risk", done, len(policies))
-        # The same seed for every policy: common random numbers make their differences less noisy.
-        risk = estimate_risk(auv, n_points, policy=name, schedule=sched, every_k=k, runs=runs,
-                             seed=risk_seed, max_steps=max_steps)
-        summaries.append(_summary(scenario, auv, name, risk, sched, k))
-    if progress:
-        progress("Monte-Carlo risk", len(policies), len(policies))
+    summaries = _compared_policies(scenario, auv, label, cert, schedule, runs=runs, seed=risk_seed,
+                                   max_steps=max_steps, progress=progress)
     timings["risk_s"] = time.perf_counter() - t0
     online = None
     if online_runs and planner in ONLINE_PLANNERS:
@@ -283,11 +331,8 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
         t0 = time.perf_counter()
         online = online_summary(auv, planner, params, runs=online_runs, seed=seed, max_steps=max_steps)
         timings["online_s"] = time.perf_counter() - t0
-    executions = []
-    if keep_particles:   # the review's: some executions of the schedule, failing ones first
-        for e in sample_executions(auv, n_points, schedule, runs=min(runs, 500),
-                                   seed=risk_seed, max_steps=max_steps):
-            executions.append(replace(e, true=auv.slot_cells(e.true), dead_reckoned=auv.slot_cells(e.dead_reckoned)))
+    executions = (_review_executions(auv, schedule, runs=runs, seed=risk_seed, max_steps=max_steps)
+                  if keep_particles else [])
     return PlanResult(scenario=scenario, planner=planner, label=label, params=params, seed=int(seed), runs=int(runs),
                       record=record, schedule=schedule, chosen=summaries[0], auv=auv, baselines=summaries[1:],
                       timings_s=timings, certified=cert, optimum=optimum, repair=repair, max_runs=int(max_runs),
@@ -295,80 +340,86 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
                       predicted=predicted)
 
 
-def tighten(auv, n_points: int, label: str, schedule, optimum: Optimum, c_hat: float, *, runs: int, max_runs: int,
-            seed: int, max_steps: int) -> tuple[list[int], Certified, dict]:
-    """The planner's schedule made budget-tight: never exported over budget, at most the optimum + 1 fixes.
-
-    Over budget (or undecided): add (or drop: a surfacing carries risk of its own), one fix at a time, the
+def _step_to_within(certifier: Certifier, label: str, schedule, cert: Certified, optimum: Optimum,
+                    actions: list[str]) -> tuple[list[int], Certified]:
+    """Over budget (or undecided): add (or drop: a surfacing carries risk of its own), one fix at a time, the
     change the leg risks say helps most, until the schedule certifies; the optimum's schedule where that does
-    not converge. More fixes than the optimum + 1: drop, one at a time, the fix whose loss the leg risks say costs
-    least, if the result still certifies (the best `PRUNE_TRIES` tried); if none does, the DP's schedule with
-    the optimum + 1 fixes, then the optimum's, replaces it. Returns the schedule, its certified risk and what was
-    done (`actions`, in order)."""
-    def check(s):
-        return certify(auv, n_points, s, c_hat, policy=label, runs=runs, max_runs=max_runs, seed=seed,
-                       max_steps=max_steps)
-
-    schedule = sorted(schedule)
-    cert = check(schedule)
-    repair = {"planned": list(schedule), "planned_risk": cert.to_json(), "actions": []}
-    if cert.verdict is None:
-        repair["note"] = "no failure budget: exported as planned"
-        return schedule, cert, repair
+    not converge."""
     legs = optimum.legs
     seen = {tuple(schedule)}
     while cert.verdict != WITHIN:
-        # add the fix the leg risks say helps most, or drop the one that hurts (a surfacing has its own risk)
         options = [("added", c, sorted([*schedule, c])) for c in legs.candidates if c not in schedule]
         options += [("dropped", x, [c for c in schedule if c != x]) for x in schedule]
         options = [o for o in options if tuple(o[2]) not in seen]
         if not options or len(seen) > 2 * len(legs.candidates) + 2:
             if optimum.schedule is None:
-                raise W2LError(f"{label}: its schedule is not within the budget c_hat = {c_hat:g} ({cert.why}) and "
-                               "no fixed schedule of the route certifies; refusing to export it. Raise c_hat, or "
-                               "plan a route with more room from land")
-            repair["actions"].append(f"no change of one fix at a time certified: replaced by the optimal schedule "
-                                     f"({optimum.fixes} fixes, {_pct(optimum.certified.risk.p_fail)})")
-            schedule, cert = list(optimum.schedule), optimum.certified
-            break
+                raise NoSchedule(f"{label}: its schedule is not within the budget c_hat = {certifier.c_hat:g} "
+                                 f"({cert.why}) and no fixed schedule of the route certifies; refusing to export "
+                                 "it. Raise c_hat, or plan a route with more room from land", label)
+            actions.append(f"no change of one fix at a time certified: replaced by the optimal schedule "
+                           f"({optimum.fixes} fixes, {_pct(optimum.certified.risk.p_fail)})")
+            return list(optimum.schedule), optimum.certified
         kind, point, trial = max(options, key=lambda o: estimated_success(legs, o[2]))
         was = cert
         schedule = trial
         seen.add(tuple(schedule))
-        cert = check(schedule)
-        repair["actions"].append(f"{kind} a fix at decision point {point}: {was.verdict} ({_pct(was.risk.p_fail)}, "
-                                 f"{was.risk.runs} executions) -> {cert.verdict} ({_pct(cert.risk.p_fail)})")
-    limit = None if optimum.fixes is None else optimum.fixes + 1
-    while limit is not None and len(schedule) > limit:
+        cert = certifier.check(schedule, label)
+        actions.append(f"{kind} a fix at decision point {point}: {was.verdict} ({_pct(was.risk.p_fail)}, "
+                       f"{was.risk.runs} executions) -> {cert.verdict} ({_pct(cert.risk.p_fail)})")
+    return schedule, cert
+
+
+def _prune_to(certifier: Certifier, label: str, schedule, cert: Certified, optimum: Optimum, limit: int,
+              actions: list[str]) -> tuple[list[int], Certified]:
+    """More fixes than `limit`: drop, one at a time, the fix whose loss the leg risks say costs least, if the
+    result still certifies (the best `PRUNE_TRIES` tried); if none does, the DP's schedule with `limit`
+    fixes, then the optimum's, replaces it."""
+    legs = optimum.legs
+    while len(schedule) > limit:
         options = sorted(schedule, key=lambda x: -estimated_success(legs, [c for c in schedule if c != x]))
         for drop in options[:PRUNE_TRIES]:
             trial = [c for c in schedule if c != drop]
-            trial_cert = check(trial)
+            trial_cert = certifier.check(trial, label)
             if trial_cert.verdict == WITHIN:
-                repair["actions"].append(f"dropped the fix at decision point {drop}: still within "
-                                         f"({_pct(trial_cert.risk.p_fail)}, {trial_cert.risk.runs} executions)")
+                actions.append(f"dropped the fix at decision point {drop}: still within "
+                               f"({_pct(trial_cert.risk.p_fail)}, {trial_cert.risk.runs} executions)")
                 schedule, cert = trial, trial_cert
                 break
         else:
             break
-    if limit is not None and len(schedule) > limit:
+    if len(schedule) > limit:
         curve = {row["fixes"]: row["schedule"] for row in optimum.curve}
         for k in (limit, optimum.fixes):
             if k in curve:
                 trial = list(curve[k])
-                trial_cert = check(trial)
+                trial_cert = certifier.check(trial, label)
                 if trial_cert.verdict == WITHIN:
-                    repair["actions"].append(f"no fix could be dropped within the budget: replaced by the optimal "
-                                             f"schedule of {k} fixes ({_pct(trial_cert.risk.p_fail)})")
-                    schedule, cert = trial, trial_cert
-                    break
+                    actions.append(f"no fix could be dropped within the budget: replaced by the optimal "
+                                   f"schedule of {k} fixes ({_pct(trial_cert.risk.p_fail)})")
+                    return trial, trial_cert
+    return schedule, cert
+
+
+def tighten(certifier: Certifier, label: str, schedule, optimum: Optimum) -> tuple[list[int], Certified, dict]:
+    """The planner's schedule made budget-tight: never exported over budget, at most the optimum + 1 fixes
+    (`_step_to_within`, then `_prune_to`). Returns the schedule, its certified risk and what was done
+    (`actions`, in order)."""
+    schedule = sorted(schedule)
+    cert = certifier.check(schedule, label)
+    repair = {"planned": list(schedule), "planned_risk": cert.to_json(), "actions": []}
+    if cert.verdict is None:
+        repair["note"] = "no failure budget: exported as planned"
+        return schedule, cert, repair
+    schedule, cert = _step_to_within(certifier, label, schedule, cert, optimum, repair["actions"])
+    if optimum.fixes is not None:
+        schedule, cert = _prune_to(certifier, label, schedule, cert, optimum, optimum.fixes + 1, repair["actions"])
     repair["note"] = ("exported as planned" if not repair["actions"] else
                       f"repaired: {len(repair['actions'])} change(s) to the planned schedule")
     return schedule, cert, repair
 
 
-def best_certified(auv, n_points: int, label: str, schedule, cert: Certified, optimum: Optimum, c_hat: float, *,
-                   runs: int, max_runs: int, seed: int, max_steps: int) -> tuple[list[int], Certified, dict]:
+def best_certified(certifier: Certifier, label: str, schedule, cert: Certified,
+                   optimum: Optimum) -> tuple[list[int], Certified, dict]:
     """The schedule to export: of every fixed schedule the plan has certified within the budget -- the
     planner's (after `tighten`), the optimum's and the trade-off curve's -- the fewest fixes, then the least
     risk. A curve schedule that beats the current choice on its single Monte-Carlo estimate is certified first
@@ -388,8 +439,7 @@ def best_certified(auv, n_points: int, label: str, schedule, cert: Certified, op
             continue
         best = min((key(s, c) for _src, s, c in options), default=(math.inf, math.inf))
         if (len(row["schedule"]), row["p_fail"]) < best:
-            row_cert = certify(auv, n_points, row["schedule"], c_hat, policy=f"optimum ({row['fixes']} fixes)",
-                               runs=runs, max_runs=max_runs, seed=seed, max_steps=max_steps)
+            row_cert = certifier.check(row["schedule"], f"optimum ({row['fixes']} fixes)")
             if row_cert.verdict == WITHIN:
                 options.append(("trade-off curve", list(row["schedule"]), row_cert))
     source, chosen, chosen_cert = min(options, key=lambda o: key(o[1], o[2]))

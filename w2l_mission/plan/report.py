@@ -3,7 +3,6 @@ and `plan.png` (the map with the route and numbered surfacing points)."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import platform
@@ -13,7 +12,8 @@ from pathlib import Path
 
 
 from w2l_mission import __version__
-from w2l_mission.outputs import to_json_value, write_text_atomic
+from w2l_mission.export.report_files import write_report_files
+from w2l_mission.outputs import to_json_value
 from w2l_mission.params import NavigationParams
 from w2l_mission.plan.candidates import candidates_markdown
 from w2l_mission.plan.pipeline import PlanResult, median_decision_ms
@@ -196,10 +196,18 @@ def _traffic_lines(report: dict) -> list[str]:
 
 
 def report_markdown(report: dict) -> str:
+    lines = [*_summary_lines(report), *_surface_table_lines(report), "", *_tradeoff_lines(report)]
+    if report.get("route"):
+        lines += ["", *candidates_markdown(report["route"])]
+    lines += ["", *_comparison_lines(report), *_closing_lines(report)]
+    return "\n".join(lines)
+
+
+def _summary_lines(report: dict) -> list[str]:
+    """The title, the grid and route, the risk of the schedule and every verdict on it."""
     risk = report["risk"]
-    traffic = bool(report.get("traffic"))
     lo, hi = risk["p_fail_ci95"]
-    lines = [
+    return [
         f"# Surfacing plan: {report['mission']['name']}",
         "",
         f"Planner **{report['planner']['name']}** (seed {report['planner']['seed']}) on a "
@@ -222,32 +230,35 @@ def report_markdown(report: dict) -> str:
         *_certification_lines(report),
         *_online_lines(report),
         *([_predicted_line(report), ""] if report["predicted"] else []),
-        "| # | waypoint | lat | lon | ETA | risk so far |",
-        "|---|---|---|---|---|---|",
     ]
+
+
+def _surface_table_lines(report: dict) -> list[str]:
+    lines = ["| # | waypoint | lat | lon | ETA | risk so far |", "|---|---|---|---|---|---|"]
     for n, point in enumerate(report["schedule"]["surface_points"], 1):
         lines.append(f"| {n} | {point['waypoint']} | {point['lat']:.6f} | {point['lon']:.6f} | "
                      f"{_duration(point['eta_s'])} | {_pct(point['cumulative_risk'])} |")
-    lines += ["", *_tradeoff_lines(report)]
-    if report.get("route"):
-        lines += ["", *candidates_markdown(report["route"])]
-    lines += [
-        "",
+    return lines
+
+
+def _comparison_lines(report: dict) -> list[str]:
+    """The exported schedule beside no planned fix and the static policies, and how durations are counted."""
+    traffic = bool(report.get("traffic"))
+    lines = [
         "## Compared with other policies on the same map",
         "",
         "| policy | P(failure) | 95 % interval | grounding | left map | no-surface | " + ("traffic | " if traffic else "")
         + "planned fixes | arrival fixes | duration |",
         "|---|---|---|---|---|---|---|---|---|" + ("---|" if traffic else ""),
     ]
-    for entry in [report["risk"], *report["comparison"]]:
-        r = entry
+    for r in [report["risk"], *report["comparison"]]:
         a, b = r["p_fail_ci95"]
-        lines.append(f"| {entry['policy']} | {_pct(r['p_fail'])} | {_pct(a)} - {_pct(b)} | {r['by_cause']['grounding']} | "
+        lines.append(f"| {r['policy']} | {_pct(r['p_fail'])} | {_pct(a)} - {_pct(b)} | {r['by_cause']['grounding']} | "
                      f"{r['by_cause']['left-map']} | {r['by_cause']['no-surface']} | "
                      + (f"{r['by_cause']['traffic']} | " if traffic else "") + f"{r['planned_fixes_mean']:.2f} | "
-                     f"{r['arrival_fixes_mean']:.2f} | {_duration(entry['duration_s'])} |")
-    nominal = report["planner"]["nominal_run"]
-    lines += [
+                     f"{r['arrival_fixes_mean']:.2f} | {_duration(r['duration_s'])} |")
+    return [
+        *lines,
         "",
         f"Durations: {report['vehicle']['speed_m_s']:g} m/s, each surfacing {report['vehicle']['surface_time_s']:g} s "
         f"up and down plus a {report['vehicle']['gps_fix_hold_s']:g} s GPS-fix hold. Static policies m1/m2/m3 "
@@ -258,20 +269,20 @@ def report_markdown(report: dict) -> str:
         "counted apart: no schedule asks for them).",
         "",
     ]
+
+
+def _closing_lines(report: dict) -> list[str]:
+    """Where the schedule came from, the files, and the map's caveat."""
+    nominal = report["planner"]["nominal_run"]
     if nominal:
-        lines += [f"The schedule came from the planner run along the nominal outcome: {nominal['steps']} steps, "
-                  f"median decision {report['timings']['median_decision_ms']:.2f} ms, belief collision sum "
-                  f"{nominal['cumulative_collision_pct']:.1f} %.", ""]
+        lines = [f"The schedule came from the planner run along the nominal outcome: {nominal['steps']} steps, "
+                 f"median decision {report['timings']['median_decision_ms']:.2f} ms, belief collision sum "
+                 f"{nominal['cumulative_collision_pct']:.1f} %.", ""]
     else:
-        lines += ["The schedule is the optimal fixed schedule (no search, no nominal run): the DP over the leg "
-                  "risks, verified by the full Monte-Carlo (docs/DESIGN.md §7.1).", ""]
-    lines += [
-        "Files: " + ", ".join(f"`{name}`" for name in report["files"].values()) + ".",
-        "",
-        "Approximate map data: not for navigation.",
-        "",
-    ]
-    return "\n".join(lines)
+        lines = ["The schedule is the optimal fixed schedule (no search, no nominal run): the DP over the leg "
+                 "risks, verified by the full Monte-Carlo (docs/DESIGN.md §7.1).", ""]
+    return [*lines, "Files: " + ", ".join(f"`{name}`" for name in report["files"].values()) + ".", "",
+            "Approximate map data: not for navigation.", ""]
 
 
 def _certification_lines(report: dict) -> list[str]:
@@ -358,8 +369,7 @@ def write_report(result: PlanResult, plan, outdir: Path, files: dict[str, str], 
     """report.json and report.md into `outdir`; paths in them relative to `target`, the folder the files end
     up in (where `outdir` is a staging folder)."""
     report = report_dict(result, plan, files, target if target is not None else outdir)
-    write_text_atomic(outdir / "report.json", json.dumps(report, indent=1) + "\n")
-    write_text_atomic(outdir / "report.md", report_markdown(report))
+    write_report_files(outdir, report, report_markdown(report))
     return report
 
 

@@ -1,0 +1,114 @@
+"""The study's definition: which environments, planner configurations, runs and seed, and the tasks (one
+run each) it makes of them.
+
+Reproducibility: the seed of a run is a pure function of (study seed, environment, configuration, run index)
+through numpy's SeedSequence, with names hashed by zlib.crc32 (stable across processes and Python versions,
+unlike hash()). A run is independent of which process runs it and in what order, so a local study, a resumed
+one and one on a Dask cluster write the same lines (up to the timing fields), and any run can be replayed on
+its own with `w2l run ENV --planner P --seed SEED` (see `replay_command`).
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from w2l_mission.errors import check_whole, input_error
+from w2l_mission.params import PlannerParams
+from w2l_mission.sim.configs import STUDY_CONFIGS, get_config, scenario_params
+
+# The paper's study: its ENV-STT is the St. Thomas map in the paper's cell model, the bundled mission stt-paper.
+# An environment is a bundled mission by its own name, run in its own model: `stt` is the product's mission,
+# planned in metres.
+DEFAULT_ENVS = ("training", "training-nolanes", "tunnel", "stt-paper")
+DEFAULT_CONFIGS = STUDY_CONFIGS
+DEFAULT_RUNS = 100
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What a study runs. `simulations`/`particles` override every configuration's (None = keep)."""
+
+    envs: tuple[str, ...] = DEFAULT_ENVS
+    configs: tuple[str, ...] = DEFAULT_CONFIGS
+    runs: int = DEFAULT_RUNS
+    seed: int = 0
+    simulations: int | None = None
+    particles: int | None = None
+
+    def definition(self) -> dict:
+        """The JSON-able definition stored in study.json and compared on resume."""
+        return {"envs": list(self.envs), "configs": {c: get_config(c).to_json() for c in self.configs},
+                "runs": self.runs, "seed": self.seed,
+                "overrides": {"simulations": self.simulations, "particles": self.particles}}
+
+
+def make_spec(envs: Iterable[str] | None = None, configs: Iterable[str] | None = None, runs: int = DEFAULT_RUNS,
+              seed: int = 0, simulations: int | None = None, particles: int | None = None) -> StudySpec:
+    """A checked `StudySpec`: known environments and configurations, no duplicates, runs >= 1."""
+    from w2l_mission.scenario import BUILTIN_MISSIONS
+
+    envs = tuple(DEFAULT_ENVS if envs is None else envs)
+    configs = tuple(DEFAULT_CONFIGS if configs is None else configs)
+    if not envs:
+        raise input_error("--envs", None, "give at least one environment")
+    if not configs:
+        raise input_error("--planners", None, "give at least one planner configuration")
+    for env in envs:
+        if env not in BUILTIN_MISSIONS:
+            raise input_error("--envs", None, f"unknown environment {env!r}; choose from {', '.join(BUILTIN_MISSIONS)}")
+    for name in configs:
+        get_config(name)
+    for option, values in (("--envs", envs), ("--planners", configs)):
+        repeated = sorted({v for v in values if values.count(v) > 1})
+        if repeated:
+            raise input_error(option, None, f"{', '.join(repeated)} given more than once")
+    return StudySpec(envs=envs, configs=configs, runs=check_whole(runs, "--runs", 1), seed=check_whole(seed, "--seed", 0),
+                     simulations=None if simulations is None else check_whole(simulations, "--simulations", 1),
+                     particles=None if particles is None else check_whole(particles, "--particles", 1))
+
+
+def run_seed(seed: int, env: str, config: str, run: int) -> int:
+    """The seed of one run: a 63-bit int (what `w2l run --seed` takes) from (seed, env, config, run)."""
+    entropy = [int(seed), zlib.crc32(env.encode("utf-8")), zlib.crc32(config.encode("utf-8")), int(run)]
+    hi, lo = np.random.SeedSequence(entropy).generate_state(2, np.uint32)
+    return ((int(hi) << 32) | int(lo)) >> 1
+
+
+@dataclass(frozen=True)
+class Task:
+    env: str
+    config: str
+    run: int
+    seed: int
+    planner: str
+    params: PlannerParams
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        return self.env, self.config, self.run
+
+
+def study_params(spec: StudySpec, scenarios: dict) -> dict[tuple[str, str], PlannerParams]:
+    """The parameters of every (env, config): the mission's for the base planner, the configuration's
+    overrides, then the study's (checked, so a bad value stops the study before any run)."""
+    return {(env, name): scenario_params(scenarios[env], name, simulations=spec.simulations,
+                                         particles=spec.particles)[1]
+            for env in spec.envs for name in spec.configs}
+
+
+def make_tasks(spec: StudySpec, params: dict[tuple[str, str], PlannerParams]) -> list[Task]:
+    """Every run of the study, interleaved by run index so that a partial study covers every cell evenly
+    and the progress bar's estimate is representative from the start."""
+    return [Task(env, name, run, run_seed(spec.seed, env, name, run), get_config(name).planner, params[(env, name)])
+            for run in range(spec.runs) for env in spec.envs for name in spec.configs]
+
+
+def replay_command(line: dict, spec: StudySpec) -> str:
+    """A shell command that replays the run of a results line on its own, giving the same record."""
+    extra = "".join(f" --{k} {v}" for k, v in (("simulations", spec.simulations), ("particles", spec.particles))
+                    if v is not None)
+    return f"w2l run {line['env']} --planner {line['config']} --seed {line['seed']}{extra}"
