@@ -188,7 +188,8 @@ def _floating_aids(ref: LayerRef, present: set, bbox, target_crs: CRS):
     return shapely.union_all(_reproject(ref, np.array(points, dtype=object), WGS84, target_crs))
 
 
-def _read_enc(ref: LayerRef, sources: ChartSources, hazard_depth: float, target_crs: CRS, clip_box) -> dict:
+def _enc_layers(ref: LayerRef) -> set[str]:
+    """The layers (object classes) the cell holds, its update files checked first."""
     if not ref.path.is_file():
         raise _error(ref, "ENC cell not found; check the path (it is relative to the mission file)")
     try:
@@ -198,6 +199,11 @@ def _read_enc(ref: LayerRef, sources: ChartSources, hazard_depth: float, target_
             check_updates(ref)   # a bad update makes GDAL refuse the whole cell: name the update
         raise _error(ref, f"cannot read the file as an S-57 ENC cell ({_one_line(exc)})") from None
     check_updates(ref)
+    return present
+
+
+def _read_enc(ref: LayerRef, sources: ChartSources, hazard_depth: float, target_crs: CRS, clip_box) -> dict:
+    present = _enc_layers(ref)
     wanted = {acronym: role for acronym, role in sources.class_roles.items() if role != "ignore"}
     required = sorted(a for a, role in wanted.items() if role in REQUIRED_ROLES)
     if not set(required) & present:
@@ -207,50 +213,59 @@ def _read_enc(ref: LayerRef, sources: ChartSources, hazard_depth: float, target_
     to_target = Transformer.from_crs(target_crs, WGS84, always_xy=True)
     x0, y0, x1, y1 = to_target.transform_bounds(*clip_box, densify_pts=21)
     bbox = (x0 - 0.01, y0 - 0.01, x1 + 0.01, y1 + 0.01)   # degrees: a few hundred metres of pad
-    radius = sources.point_hazard_radius_m
     out: dict[str, list] = {target: [] for target in set(ROLE_TARGET.values())}
     read_any = False
     for acronym in sorted(set(wanted) & present):
         role = wanted[acronym]
-        attribute = DEPTH_ATTRIBUTE.get(role)
-        try:
-            fields = set(pyogrio.read_info(ref.path, layer=acronym, UPDATES="APPLY")["fields"])
-            columns = [c for c in (attribute, "RADIUS") if c and c in fields]
-            meta, _, wkb, values = pyogrio.raw.read(ref.path, layer=acronym, columns=columns, force_2d=True,
-                                                    bbox=bbox, UPDATES="APPLY")
-        except _PYOGRIO_ERRORS as exc:
-            raise _error(ref, f"cannot read its {acronym} layer ({_one_line(exc)})") from None
-        if attribute and attribute not in fields:
-            raise _error(ref, f"its {acronym} layer has no {attribute} attribute, so its depths are unknown; "
-                              f"give it another role in [map] enc_classes")
-        columns = dict(zip(meta["fields"], values))
-        geometries = shapely.from_wkb(wkb) if len(wkb) else np.array([], dtype=object)
-        keep = np.array([g is not None and not g.is_empty for g in geometries], dtype=bool)
-        if not keep.any():
+        kept = _class_geometries(ref, acronym, role, present, bbox, target_crs, sources.point_hazard_radius_m,
+                                 hazard_depth)
+        if kept is None:
             continue
         read_any = True
-        radii = _feature_radius(radius, len(geometries), columns.get("RADIUS"))[keep]
-        geometries = _reproject(ref, geometries[keep], WGS84, target_crs)
-        if attribute:
-            depth = np.asarray(columns[attribute], dtype=float)[keep]
-            # unknown depth (a null DRVAL1 or VALSOU) is a hazard: never assume the water is deep
-            shallow = ~(depth >= hazard_depth)
-            geometries, radii = geometries[shallow], radii[shallow]
-        if acronym == "LIGHTS":
-            # a light on a buoy floats with it (buoys are not hazards: a channel's would close it); a light on
-            # a structure stands where the structure is charted
-            afloat = _floating_aids(ref, present, bbox, target_crs)
-            if afloat is not None:
-                fixed = shapely.distance(geometries, afloat) > SAME_POSITION_M
-                geometries, radii = geometries[fixed], radii[fixed]
-        kept = [_in_role(g, role, r) for g, r in zip(geometries, radii)]
-        kept = [g for g in kept if g is not None and not g.is_empty]
         clipped = shapely.clip_by_rect(np.array(kept, dtype=object), *clip_box) if kept else []
         out[ROLE_TARGET[role]].extend(g for g in clipped if g is not None and not g.is_empty)
     if not read_any:
         raise _error(ref, "the ENC cell has no feature inside the mission area; give the cell that charts it "
                           "(its coverage is in its M_COVR layer), or remove it from the mission")
     return out
+
+
+def _class_geometries(ref: LayerRef, acronym: str, role: str, present: set, bbox, target_crs: CRS, radius: float,
+                      hazard_depth: float) -> list | None:
+    """One object class's features inside `bbox`, in the grid's CRS, as its role keeps them (the shallow ones
+    only, for a depth role); None where the class charts nothing there."""
+    attribute = DEPTH_ATTRIBUTE.get(role)
+    try:
+        fields = set(pyogrio.read_info(ref.path, layer=acronym, UPDATES="APPLY")["fields"])
+        columns = [c for c in (attribute, "RADIUS") if c and c in fields]
+        meta, _, wkb, values = pyogrio.raw.read(ref.path, layer=acronym, columns=columns, force_2d=True,
+                                                bbox=bbox, UPDATES="APPLY")
+    except _PYOGRIO_ERRORS as exc:
+        raise _error(ref, f"cannot read its {acronym} layer ({_one_line(exc)})") from None
+    if attribute and attribute not in fields:
+        raise _error(ref, f"its {acronym} layer has no {attribute} attribute, so its depths are unknown; "
+                          f"give it another role in [map] enc_classes")
+    columns = dict(zip(meta["fields"], values))
+    geometries = shapely.from_wkb(wkb) if len(wkb) else np.array([], dtype=object)
+    keep = np.array([g is not None and not g.is_empty for g in geometries], dtype=bool)
+    if not keep.any():
+        return None
+    radii = _feature_radius(radius, len(geometries), columns.get("RADIUS"))[keep]
+    geometries = _reproject(ref, geometries[keep], WGS84, target_crs)
+    if attribute:
+        depth = np.asarray(columns[attribute], dtype=float)[keep]
+        # unknown depth (a null DRVAL1 or VALSOU) is a hazard: never assume the water is deep
+        shallow = ~(depth >= hazard_depth)
+        geometries, radii = geometries[shallow], radii[shallow]
+    if acronym == "LIGHTS":
+        # a light on a buoy floats with it (buoys are not hazards: a channel's would close it); a light on
+        # a structure stands where the structure is charted
+        afloat = _floating_aids(ref, present, bbox, target_crs)
+        if afloat is not None:
+            fixed = shapely.distance(geometries, afloat) > SAME_POSITION_M
+            geometries, radii = geometries[fixed], radii[fixed]
+    kept = [_in_role(g, role, r) for g, r in zip(geometries, radii)]
+    return [g for g in kept if g is not None and not g.is_empty]
 
 
 def hazard_cells(spec, chart: Chart) -> np.ndarray:
@@ -332,16 +347,36 @@ def depth_masks(spec, chart: Chart) -> tuple[np.ndarray, np.ndarray]:
     """(shallow, no data) bool (H, W) on `spec` from the bathymetry raster: a cell is shallow where its
     shallowest value is under the hazard depth, and without data where any part of it has none."""
     import rasterio
-    from rasterio.errors import RasterioError
     from rasterio.warp import Resampling, reproject
-    from rasterio.windows import Window, from_bounds
 
     path = chart.sources.depth.path
     if not path.is_file():
         raise _depth_error(chart, "not found; give the path of the bathymetry GeoTIFF relative to the mission file")
+    data, transform, src_crs, metres_per_unit, said = _depth_window(spec, chart)
+    depth = _depths_m(chart, data, metres_per_unit, said)
     dst_crs = rasterio.crs.CRS.from_wkt(spec.crs.to_wkt())
+    valid = np.isfinite(depth).astype(np.uint8)
+    shallowest = np.full((spec.height, spec.width), np.nan)
+    covered = np.full((spec.height, spec.width), 2, dtype=np.uint8)
+    # min: a grid cell is as shallow as its shallowest part, and has no data where any part has none
+    reproject(depth, shallowest, src_transform=transform, src_crs=src_crs, src_nodata=np.nan,
+              dst_transform=spec.transform, dst_crs=dst_crs, dst_nodata=np.nan, resampling=Resampling.min)
+    reproject(valid, covered, src_transform=transform, src_crs=src_crs, dst_transform=spec.transform,
+              dst_crs=dst_crs, dst_nodata=2, resampling=Resampling.min)
+    missing = (covered != 1) | ~np.isfinite(shallowest)
+    shallow = ~missing & (shallowest < chart.hazard_depth_m)
+    return shallow, missing
+
+
+def _depth_window(spec, chart: Chart):
+    """The raster's values over the mission (a masked array), their transform and CRS, the metres per unit and
+    the unit as stated (`depth_unit`); the raster checked to have a CRS and to cover the mission."""
+    import rasterio
+    from rasterio.errors import RasterioError
+    from rasterio.windows import Window, from_bounds
+
     try:
-        with rasterio.open(path) as src:
+        with rasterio.open(chart.sources.depth.path) as src:
             if src.crs is None:
                 raise _depth_error(chart, "has no CRS, so its cells cannot be placed; write one into it")
             raster_crs = CRS.from_wkt(src.crs.to_wkt())
@@ -365,9 +400,14 @@ def depth_masks(spec, chart: Chart) -> tuple[np.ndarray, np.ndarray]:
             window = Window(col0, row0, math.ceil(w.col_off + w.width) + 1 - col0,
                             math.ceil(w.row_off + w.height) + 1 - row0).intersection(Window(0, 0, src.width, src.height))
             data = src.read(1, window=window, masked=True)
-            transform, src_crs = src.window_transform(window), src.crs
+            return data, src.window_transform(window), src.crs, metres_per_unit, said
     except RasterioError as exc:
         raise _depth_error(chart, f"cannot be read as a raster ({_one_line(exc)})") from None
+
+
+def _depths_m(chart: Chart, data, metres_per_unit: float, said: str | None) -> np.ndarray:
+    """The raster's values as depths in metres, positive down (NaN where it has no data); a unit or a sign
+    the values contradict is an error."""
     depth = np.ma.filled(data.astype(np.float64), np.nan)
     if said is None and np.isfinite(depth).any() and np.nanmax(np.abs(depth)) > DEEPEST_SEA_M:
         raise _depth_error(chart, f"states no unit, and its values ({np.nanmin(depth):.0f}..{np.nanmax(depth):.0f}) "
@@ -383,17 +423,7 @@ def depth_masks(spec, chart: Chart) -> tuple[np.ndarray, np.ndarray]:
                                   f"the surface (depths {np.nanmin(depth):g}..{np.nanmax(depth):g} m); the raster "
                                   f"likely holds {'elevations' if stated == 'down' else 'depths'}: give positive = "
                                   f"\"{other}\"")
-    valid = np.isfinite(depth).astype(np.uint8)
-    shallowest = np.full((spec.height, spec.width), np.nan)
-    covered = np.full((spec.height, spec.width), 2, dtype=np.uint8)
-    # min: a grid cell is as shallow as its shallowest part, and has no data where any part has none
-    reproject(depth, shallowest, src_transform=transform, src_crs=src_crs, src_nodata=np.nan,
-              dst_transform=spec.transform, dst_crs=dst_crs, dst_nodata=np.nan, resampling=Resampling.min)
-    reproject(valid, covered, src_transform=transform, src_crs=src_crs, dst_transform=spec.transform,
-              dst_crs=dst_crs, dst_nodata=2, resampling=Resampling.min)
-    missing = (covered != 1) | ~np.isfinite(shallowest)
-    shallow = ~missing & (shallowest < chart.hazard_depth_m)
-    return shallow, missing
+    return depth
 
 
 def no_depth_note(grid, kinds: np.ndarray, chart: Chart) -> str:

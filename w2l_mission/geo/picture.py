@@ -125,15 +125,14 @@ def draw_traffic(ax, grid: GridMap, traffic) -> None:
     bar.ax.tick_params(labelsize=7)
 
 
-def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given=None, goal_given=None,
-             title: str | None = None, legend: bool = True, scale_bar: bool = True, ticks: bool = True,
-             traffic=None):
+def draw_map(ax, grid: GridMap, path=None, *, start_given=None, goal_given=None, title: str | None = None,
+             legend: bool = True, scale_bar: bool = True, ticks: bool = True, traffic=None):
     """Draw the grid's classes, the traffic density (a `geo.traffic.TrafficLayer`, if given), the path and
-    start/goal on `ax`; returns `ax`.
+    its start and goal on `ax`; returns `ax`.
 
-    `path` is an (N, 2) array of (row, col): a path's cells, or a route's vertices; `start`/`goal` default to the path's ends. `start_given` and
-    `goal_given` are the mission's points before snapping to water, as (x, y) in the grid's CRS: drawn as
-    crosses joined to the snapped cell, so the snap is visible.
+    `path` is an (N, 2) array of (row, col): a path's cells, or a route's vertices; start and goal are its
+    ends. `start_given` and `goal_given` are the mission's points before snapping to water, as (x, y) in the
+    grid's CRS: drawn as crosses joined to the snapped cell, so the snap is visible.
     """
     colours = [np.array(CLASS_COLOURS[v]) / 255 for v in (WATER, LAND, NO_SURFACE)]
     ax.imshow(grid.classes, cmap=ListedColormap(colours), vmin=-0.5, vmax=2.5, extent=grid_extent(grid),
@@ -153,8 +152,9 @@ def draw_map(ax, grid: GridMap, path=None, start=None, goal=None, *, start_given
         # a path of cells, or a route's vertices joined by straight legs
         label = f"path ({len(path)} cells)" if np.all(steps == 1) else f"route ({len(path) - 1} straight legs)"
         handles.append(Line2D([], [], color=PATH_COLOUR, lw=1.6, label=label))
-        start = path[0] if start is None else start
-        goal = path[-1] if goal is None else goal
+        start, goal = path[0], path[-1]
+    else:
+        start = goal = None
     for cell, given, colour, marker, label in ((start, start_given, START_COLOUR, "o", "start"),
                                                (goal, goal_given, GOAL_COLOUR, "*", "goal")):
         if cell is None:

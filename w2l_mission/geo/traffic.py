@@ -249,96 +249,140 @@ def read_ais_nmea(data: bytes, name: str, where: str, epoch: float | None = None
     the Gatehouse `$PGHP` wrapper before it. Lines that are not AIS (comments, other talkers and sentences)
     are skipped and counted; AIS sentences that fail their checksum are skipped and counted. A sentence with
     no time is an error: its place in the window is unknown."""
-    from pyais.exceptions import AISBaseException
-    from pyais.messages import AISSentence, GatehouseSentence, NMEAMessage, NMEASentenceFactory
-
-    rows = ([], [], [], [])
-    sentences = skipped = failed = 0
-    pending: dict[tuple, list] = {}
-    wrapper_time = None
+    reader = _NmeaReader(name, where, epoch)
     for number, raw in enumerate(data.splitlines(), start=1):
+        reader.read_line(number, raw)
+    if reader.sentences == 0:
+        raise _fail(where, f"{name} holds no valid NMEA AIS sentence (!AIVDM with a good checksum; "
+                           f"{reader.skipped:,} other lines, {reader.failed:,} failed); give an NMEA log, or a CSV "
+                           "in the US AIS archive's columns")
+    return AisRead(_positions(reader.rows), "NMEA", sentences=reader.sentences, skipped=reader.skipped,
+                   failed=reader.failed)
+
+
+class _NmeaReader:
+    """One NMEA log read line by line: the positions so far, the lines counted, the fragments of multi-part
+    messages waiting for the rest, and the time a Gatehouse wrapper gave the sentence after it."""
+
+    def __init__(self, name: str, where: str, epoch: float | None):
+        self.name, self.where, self.epoch = name, where, epoch
+        self.rows = ([], [], [], [])
+        self.sentences = self.skipped = self.failed = 0
+        self.pending: dict[tuple, list] = {}
+        self.wrapper_time = None
+
+    def read_line(self, number: int, raw: bytes) -> None:
         raw = raw.strip()
         if not raw:
-            continue
+            return
         found = AIS_SENTENCE.search(raw)
         if found is None:
-            if raw[:5].upper() == b"$PGHP":
-                try:
-                    wrapper = NMEASentenceFactory.produce(raw)
-                except (AISBaseException, ValueError, IndexError):
-                    wrapper = None
-                if isinstance(wrapper, GatehouseSentence) and wrapper.is_valid:
-                    wrapper_time = wrapper.timestamp.replace(tzinfo=timezone.utc).timestamp()
-                    continue
-                failed += 1
-                continue
-            skipped += 1   # a comment, another talker's sentence, a receiver's status line
-            continue
-        prefix, trailer = raw[:found.start()], raw[found.end():]
+            self._other_line(raw)
+            return
+        sentence = self._sentence(raw[:found.start()], found.group())
+        if sentence is None:
+            return
+        valid, t = self._tag_time(sentence, number)
+        if not valid or not sentence.is_valid:
+            self.failed += 1
+            return
+        self.sentences += 1
+        t = self._sentence_time(sentence, t, raw[found.end():], number)
+        message, t = self._assembled(sentence, t)
+        if message is not None:
+            self._add(message, t)
+
+    def _other_line(self, raw: bytes) -> None:
+        """A line with no AIS sentence: a Gatehouse wrapper (its time kept for the next sentence), or a line
+        skipped (a comment, another talker's sentence, a receiver's status line)."""
+        from pyais.exceptions import AISBaseException
+        from pyais.messages import GatehouseSentence, NMEASentenceFactory
+
+        if raw[:5].upper() != b"$PGHP":
+            self.skipped += 1
+            return
+        try:
+            wrapper = NMEASentenceFactory.produce(raw)
+        except (AISBaseException, ValueError, IndexError):
+            wrapper = None
+        if isinstance(wrapper, GatehouseSentence) and wrapper.is_valid:
+            self.wrapper_time = wrapper.timestamp.replace(tzinfo=timezone.utc).timestamp()
+        else:
+            self.failed += 1
+
+    def _sentence(self, prefix: bytes, text: bytes):
+        """The AIS sentence with its tag block (the prefix, where it is one); None, counted, where it is none."""
+        from pyais.exceptions import AISBaseException
+        from pyais.messages import AISSentence, NMEASentenceFactory
+
         block = prefix if prefix[:1] == b"\\" and prefix[-1:] == b"\\" else b""
         try:
-            sentence = NMEASentenceFactory.produce(block + found.group())
+            sentence = NMEASentenceFactory.produce(block + text)
         except (AISBaseException, ValueError, IndexError):
-            failed += 1
-            continue
+            self.failed += 1
+            return None
         if not isinstance(sentence, AISSentence):
-            skipped += 1
-            continue
-        t = None
-        if sentence.tag_block is not None:
-            try:
-                sentence.tag_block.init()
-            except (ValueError, IndexError):
-                failed += 1
-                continue
-            if not sentence.tag_block.is_valid:
-                failed += 1
-                continue
-            t = _tag_block_time(sentence.tag_block, number, name, where, epoch)
-        if not sentence.is_valid:
-            failed += 1
-            continue
-        sentences += 1
+            self.skipped += 1
+            return None
+        return sentence
+
+    def _tag_time(self, sentence, number: int) -> tuple[bool, float | None]:
+        """(whether its tag block, if any, is valid; the time it gives, or None)."""
+        if sentence.tag_block is None:
+            return True, None
+        try:
+            sentence.tag_block.init()
+        except (ValueError, IndexError):
+            return False, None
+        if not sentence.tag_block.is_valid:
+            return False, None
+        return True, _tag_block_time(sentence.tag_block, number, self.name, self.where, self.epoch)
+
+    def _sentence_time(self, sentence, t: float | None, trailer: bytes, number: int) -> float | None:
+        """The tag block's time, else the NAIS log's after the sentence, else the wrapper's before it; an
+        error where a message's first sentence has none."""
         if t is None and (nais := NAIS_TIME.search(trailer)):
             t = float(nais.group(1))
-        if t is None and wrapper_time is not None:
-            t = wrapper_time
-        wrapper_time = None   # a wrapper times the one sentence after it
+        if t is None and self.wrapper_time is not None:
+            t = self.wrapper_time
+        self.wrapper_time = None   # a wrapper times the one sentence after it
         if t is None and sentence.frag_num == 1:
-            raise _fail(where, f"{name} line {number} has no time: NMEA AIS needs a tag block with the UNIX time "
-                               "in seconds before each sentence (\\c:1709251200*hh\\!AIVDM,...), the NAIS log's "
-                               "UNIX time after it, or a $PGHP wrapper")
-        if sentence.frag_cnt > 1:
-            key = (sentence.seq_id, sentence.channel)
-            parts = pending.setdefault(key, [])
-            if sentence.frag_num == 1:
-                parts.clear()
-                parts.append(t)
-            elif not parts:
-                continue   # its first fragment was lost
-            parts.append(sentence)
-            if len(parts) - 1 < sentence.frag_cnt:
-                continue
-            t, message = parts[0], NMEAMessage.assemble_from_iterable(parts[1:])
-            del pending[key]
-        else:
-            message = sentence
+            raise _fail(self.where, f"{self.name} line {number} has no time: NMEA AIS needs a tag block with the "
+                                    "UNIX time in seconds before each sentence (\\c:1709251200*hh\\!AIVDM,...), the "
+                                    "NAIS log's UNIX time after it, or a $PGHP wrapper")
+        return t
+
+    def _assembled(self, sentence, t: float | None):
+        """(the message once all its fragments are in, else None; its first fragment's time)."""
+        from pyais.messages import NMEAMessage
+
+        if sentence.frag_cnt <= 1:
+            return sentence, t
+        key = (sentence.seq_id, sentence.channel)
+        parts = self.pending.setdefault(key, [])
+        if sentence.frag_num == 1:
+            parts.clear()
+            parts.append(t)
+        elif not parts:
+            return None, t   # its first fragment was lost
+        parts.append(sentence)
+        if len(parts) - 1 < sentence.frag_cnt:
+            return None, t
+        del self.pending[key]
+        return NMEAMessage.assemble_from_iterable(parts[1:]), parts[0]
+
+    def _add(self, message, t: float | None) -> None:
         try:
             decoded = message.decode()
         except Exception:   # noqa: BLE001 - pyais raises several types for a payload it cannot decode
-            continue
+            return
         if decoded.msg_type not in POSITION_TYPES:
-            continue
+            return
         lat, lon = decoded.lat, decoded.lon
         if lat is None or lon is None or abs(lat) > 90 or abs(lon) > 180:
-            continue   # 91 / 181: "not available"
-        for column, value in zip(rows, (int(decoded.mmsi), t, float(lon), float(lat))):
+            return   # 91 / 181: "not available"
+        for column, value in zip(self.rows, (int(decoded.mmsi), t, float(lon), float(lat))):
             column.append(value)
-    if sentences == 0:
-        raise _fail(where, f"{name} holds no valid NMEA AIS sentence (!AIVDM with a good checksum; {skipped:,} "
-                           f"other lines, {failed:,} failed); give an NMEA log, or a CSV in the US AIS "
-                           "archive's columns")
-    return AisRead(_positions(rows), "NMEA", sentences=sentences, skipped=skipped, failed=failed)
 
 
 def read_ais(path: Path, where: str, *, epoch: float | None = None, max_failed_share: float = 1.0) -> AisRead:

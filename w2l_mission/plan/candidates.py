@@ -170,11 +170,18 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
                                          optimum_s=time.perf_counter() - began))
     chosen = min(range(len(candidates)),
                  key=lambda k: (candidates[k].mission_time_s, candidates[k].optimum is None, candidates[k].length_m, k))
+    why = _why_chosen(candidates, chosen, user_route=user_route, metric=metric, tried=len(clearances), c_hat=c_hat)
+    return RouteChoice(candidates=candidates, chosen=chosen, why=why)
+
+
+def _why_chosen(candidates: list[RouteCandidate], chosen: int, *, user_route: bool, metric: bool, tried: int,
+                c_hat: float) -> str:
+    """Why `candidates[chosen]` is the route planned, for the report (`tried` clearances were tried)."""
     best = candidates[chosen]
     if len(candidates) == 1:
         why = ("One route: " + ("the user's (map.path)." if user_route else
                                 "the paper's cell model plans its cells." if not metric else
-                                f"the {len(clearances)} clearances tried give the same route." if len(clearances) > 1
+                                f"the {tried} clearances tried give the same route." if tried > 1
                                 else "route_candidates = 1."))
     elif not math.isfinite(best.mission_time_s):
         why = f"No candidate's optimum certifies within the budget {100 * c_hat:g} %; the first is kept."
@@ -184,4 +191,4 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
         why = (f"Chosen: route {chosen + 1} (clearance {best.clearance_m:g} m), {best.fixes} fixes over "
                f"{best.length_m / 1000:.2f} km, at least {saving / 60:.1f} min quicker than the next. A route "
                "whose transit alone is longer than the best mission time is not scored.")
-    return RouteChoice(candidates=candidates, chosen=chosen, why=why)
+    return why

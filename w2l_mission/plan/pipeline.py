@@ -298,8 +298,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     risk_seed = derived_seed(seed, RISK_STREAM)
     if progress:
         progress("optimal schedule", 0, 1)
-    # the route first: the candidates are compared by mission time at their optimum, the chosen one's is the
-    # plan's (plan/candidates.py)
+    # the route first: the candidates are compared by mission time at their optimum (plan/candidates.py)
     t0 = time.perf_counter()
     route_choice = choose_route(scenario, params, runs=runs, max_runs=max_runs, seed=risk_seed, leg_runs=leg_runs)
     scenario, optimum = route_choice.scenario, route_choice.optimum

@@ -190,8 +190,6 @@ def write_review(
     stay within, drawn against the risk accumulated along the run.
     The file appears only complete: it is written under a temporary name beside `path` and renamed.
     """
-    import rerun as rr
-
     grid, wpath, name = _grid_and_path(scenario_or_grid_and_path)
     run = None if record is None else _as_run(record, float(grid.cell_size))
     schedule_idx = _schedule_indices(schedule, len(wpath))
@@ -200,15 +198,9 @@ def write_review(
     if not destination.parent.is_dir():
         raise input_error(destination, None, "the folder for the review does not exist; create it first")
 
-    # A recording of our own, not the process-global one: the library must not log into a user's
-    # recording, and tests writing several files must not see each other's data.
-    # The recording's id is a name, not a random draw: the same plan gives the same id (uuid5 of the name).
     if recording_id is None:
         recording_id = f"{name or 'review'}/seed-{getattr(record, 'seed', None)}"
-    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid5(uuid.NAMESPACE_URL, f"w2l:{recording_id}"))
-    # No wall-clock `log_time`/`log_tick` timelines: the only time axis is the run's step.
-    rec.set_log_time_enabled(False)
-    rec.set_log_tick_enabled(False)
+    rec = _new_recording(application_id, recording_id)
     # Recorded into memory and written by our own atomic writer: Rerun's file sink writes from a thread of its
     # own, which on a full disk hung the command for minutes instead of failing; ours fails at once, with
     # the file's name, and leaves no partial file.
@@ -228,6 +220,19 @@ def write_review(
         rec.disconnect()
     write_bytes_atomic(destination, data)
     return destination
+
+
+def _new_recording(application_id: str, recording_id: str):
+    """A recording of our own, not the process-global one: the library must not log into a user's recording,
+    and tests writing several files must not see each other's data. Its id is a name, not a random draw: the
+    same plan gives the same id (uuid5 of the name)."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id, recording_id=uuid.uuid5(uuid.NAMESPACE_URL, f"w2l:{recording_id}"))
+    # No wall-clock `log_time`/`log_tick` timelines: the only time axis is the run's step.
+    rec.set_log_time_enabled(False)
+    rec.set_log_tick_enabled(False)
+    return rec
 
 
 def _schedule_indices(schedule, n_waypoints: int) -> np.ndarray | None:
@@ -337,84 +342,109 @@ def _log_executions(rec, grid: GridMap, executions, geographic: bool) -> None:
                     static=True)
 
 
+@dataclass(frozen=True)
+class _Tracks:
+    """A run's positions as drawn: the true and dead-reckoned cell centres, and the true lat/lon on a
+    georeferenced map (None on a synthetic one)."""
+
+    true_cells: np.ndarray
+    true_xy: np.ndarray
+    dr_xy: np.ndarray
+    true_ll: np.ndarray | None
+
+    def where(self, k: int) -> str:
+        row, col = (int(v) for v in self.true_cells[k])
+        text = f"cell ({row}, {col})"
+        if self.true_ll is not None:
+            text += f", lat {self.true_ll[k, 0]:.6f} lon {self.true_ll[k, 1]:.6f}"
+        return text
+
+
 def _log_run(rec, grid: GridMap, run: _Run, geographic: bool, threshold_pct: float | None,
              budget: float | None = None) -> None:
     """Frame k of the `step` timeline shows the state before step k (the last frame: the final state) and
     the metrics of step k, the decision taken from that state and its immediate consequences."""
-    import rerun as rr
-
-    true_xy = cell_centres(run.true_cells)
-    dr_xy = cell_centres(run.dr_cells)
-    true_ll = cells_lat_lon(grid, run.true_cells) if geographic else None
+    tracks = _Tracks(run.true_cells, cell_centres(run.true_cells), cell_centres(run.dr_cells),
+                     cells_lat_lon(grid, run.true_cells) if geographic else None)
     cumulative_pct = 100.0 * np.cumsum(run.failed_fraction)
     risk_so_far_pct = 100.0 * (1.0 - np.cumprod(1.0 - np.clip(run.failed_fraction, 0.0, 1.0)))
     if threshold_pct is None:
         first = run.c_hat[0] if run.n_steps else np.nan
         threshold_pct = 100.0 * first if np.isfinite(first) else THRESHOLD_PCT
-
-    def where(k: int) -> str:
-        row, col = (int(v) for v in run.true_cells[k])
-        text = f"cell ({row}, {col})"
-        if geographic:
-            text += f", lat {true_ll[k, 0]:.6f} lon {true_ll[k, 1]:.6f}"
-        return text
-
     fixes: list[int] = []
     for k in range(run.n_steps + 1):
         rec.set_time(TIMELINE, sequence=k)
-        rec.log("map/true/track", rr.LineStrips2D([true_xy[: k + 1]], colors=[TRUE_COLOR], radii=[0.06]))
-        rec.log("map/true/position", rr.Points2D(true_xy[k: k + 1], colors=[TRUE_COLOR], radii=[0.3]))
-        rec.log("map/dead_reckoned/track", rr.LineStrips2D([dr_xy[: k + 1]], colors=[DR_COLOR], radii=[0.06]))
-        rec.log("map/dead_reckoned/position", rr.Points2D(dr_xy[k: k + 1], colors=[DR_COLOR], radii=[0.3]))
-        if run.particles is not None:
-            rec.log("map/particles", rr.Points2D(cell_centres(run.particles[k]), colors=[PARTICLE_COLOR],
-                                                 radii=[0.12]))
-        if geographic:
-            rec.log("geo/true_track", rr.GeoLineStrings(lat_lon=[true_ll[: k + 1]], colors=[TRUE_COLOR],
-                                                        radii=rr.Radius.ui_points(1.5)))
+        _log_positions(rec, run, tracks, k)
         if k == run.n_steps:
             break
-        t = k  # the step decided in this frame
-        _log_scalar(rec, "metrics/risk/failed_fraction", run.failed_fraction[t])
-        _log_scalar(rec, "metrics/risk/c_hat", run.c_hat[t])
-        _log_scalar(rec, "metrics/lambda", run.lam[t])
-        _log_scalar(rec, "metrics/collision/cumulative_pct", cumulative_pct[t])
+        # the step decided in this frame
+        _log_scalar(rec, "metrics/risk/failed_fraction", run.failed_fraction[k])
+        _log_scalar(rec, "metrics/risk/c_hat", run.c_hat[k])
+        _log_scalar(rec, "metrics/lambda", run.lam[k])
+        _log_scalar(rec, "metrics/collision/cumulative_pct", cumulative_pct[k])
         _log_scalar(rec, "metrics/collision/threshold_pct", threshold_pct)
-        _log_scalar(rec, "metrics/budget/risk_pct", risk_so_far_pct[t])
+        _log_scalar(rec, "metrics/budget/risk_pct", risk_so_far_pct[k])
         if budget is not None:
             _log_scalar(rec, "metrics/budget/limit_pct", 100.0 * budget)
-        _log_scalar(rec, "metrics/planning_time_s", run.planning_time_s[t])
+        _log_scalar(rec, "metrics/planning_time_s", run.planning_time_s[k])
+        _log_step_events(rec, run, tracks, k, fixes)
+    _log_end(rec, run, tracks)
 
-        last = t == run.n_steps - 1
-        if run.actions[t] == "localize":
-            fixes.append(t)
-            rec.log("map/surfacings", rr.Points2D(true_xy[fixes], colors=[SURFACE_COLOR], radii=[0.35]))
-            if geographic:
-                rec.log("geo/surfacings", rr.GeoPoints(lat_lon=true_ll[fixes], colors=[SURFACE_COLOR],
-                                                       radii=rr.Radius.ui_points(5.0)))
-            if not (last and run.outcome == "failed"):  # a fatal fix is reported as the failure below
-                rec.log("events", rr.TextLog(f"step {t}: surfaced for a GPS fix at {where(t)}",
-                                             level=rr.TextLogLevel.INFO))
-        if t in run.deprived:
-            rec.log("events", rr.TextLog(
-                f"step {t}: every belief particle failed; belief reset to the dead-reckoned cell",
-                level=rr.TextLogLevel.WARN))
-        elif run.failed_fraction[t] > 0:
-            what = "would fail in this surfacing" if run.actions[t] == "localize" else "failed"
-            rec.log("events", rr.TextLog(
-                f"step {t}: {100 * run.failed_fraction[t]:.1f} % of the belief's particles {what}",
-                level=rr.TextLogLevel.WARN))
 
-    # The run's end, on the final frame, where the vehicle's final cell is drawn.
+def _log_positions(rec, run: _Run, tracks: _Tracks, k: int) -> None:
+    """The vehicle's true and dead-reckoned tracks up to frame k, and the belief's particles."""
+    import rerun as rr
+
+    rec.log("map/true/track", rr.LineStrips2D([tracks.true_xy[: k + 1]], colors=[TRUE_COLOR], radii=[0.06]))
+    rec.log("map/true/position", rr.Points2D(tracks.true_xy[k: k + 1], colors=[TRUE_COLOR], radii=[0.3]))
+    rec.log("map/dead_reckoned/track", rr.LineStrips2D([tracks.dr_xy[: k + 1]], colors=[DR_COLOR], radii=[0.06]))
+    rec.log("map/dead_reckoned/position", rr.Points2D(tracks.dr_xy[k: k + 1], colors=[DR_COLOR], radii=[0.3]))
+    if run.particles is not None:
+        rec.log("map/particles", rr.Points2D(cell_centres(run.particles[k]), colors=[PARTICLE_COLOR],
+                                             radii=[0.12]))
+    if tracks.true_ll is not None:
+        rec.log("geo/true_track", rr.GeoLineStrings(lat_lon=[tracks.true_ll[: k + 1]], colors=[TRUE_COLOR],
+                                                    radii=rr.Radius.ui_points(1.5)))
+
+
+def _log_step_events(rec, run: _Run, tracks: _Tracks, t: int, fixes: list[int]) -> None:
+    """Step t's surfacing (added to `fixes`), and what its belief lost."""
+    import rerun as rr
+
+    last = t == run.n_steps - 1
+    if run.actions[t] == "localize":
+        fixes.append(t)
+        rec.log("map/surfacings", rr.Points2D(tracks.true_xy[fixes], colors=[SURFACE_COLOR], radii=[0.35]))
+        if tracks.true_ll is not None:
+            rec.log("geo/surfacings", rr.GeoPoints(lat_lon=tracks.true_ll[fixes], colors=[SURFACE_COLOR],
+                                                   radii=rr.Radius.ui_points(5.0)))
+        if not (last and run.outcome == "failed"):  # a fatal fix is reported as the failure below
+            rec.log("events", rr.TextLog(f"step {t}: surfaced for a GPS fix at {tracks.where(t)}",
+                                         level=rr.TextLogLevel.INFO))
+    if t in run.deprived:
+        rec.log("events", rr.TextLog(
+            f"step {t}: every belief particle failed; belief reset to the dead-reckoned cell",
+            level=rr.TextLogLevel.WARN))
+    elif run.failed_fraction[t] > 0:
+        what = "would fail in this surfacing" if run.actions[t] == "localize" else "failed"
+        rec.log("events", rr.TextLog(
+            f"step {t}: {100 * run.failed_fraction[t]:.1f} % of the belief's particles {what}",
+            level=rr.TextLogLevel.WARN))
+
+
+def _log_end(rec, run: _Run, tracks: _Tracks) -> None:
+    """The run's end, on the final frame, where the vehicle's final cell is drawn."""
+    import rerun as rr
+
     end = run.n_steps
     rec.set_time(TIMELINE, sequence=end)
     if run.outcome == "failed":
         action = run.actions[-1] if run.actions else "?"
         rec.log("events", rr.TextLog(
-            f"step {end - 1}: run FAILED ({run.cause or 'unknown cause'}) on {action}, at {where(end)}",
+            f"step {end - 1}: run FAILED ({run.cause or 'unknown cause'}) on {action}, at {tracks.where(end)}",
             level=rr.TextLogLevel.ERROR))
     elif run.outcome == "goal":
-        rec.log("events", rr.TextLog(f"step {end - 1}: reached the goal at {where(end)}",
+        rec.log("events", rr.TextLog(f"step {end - 1}: reached the goal at {tracks.where(end)}",
                                      level=rr.TextLogLevel.INFO))
     else:
         rec.log("events", rr.TextLog(f"step {end - 1}: run ended without reaching the goal ({run.outcome})",

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from w2l_mission.errors import OutputError, W2LError, input_error
+from w2l_mission.errors import MissionError, OutputError, W2LError, input_error
 from w2l_mission.outputs import to_json_value, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
@@ -194,6 +194,11 @@ def _load_manifest(outdir: Path) -> dict | None:
     return manifest
 
 
+# The study.json key of each option `make_spec` names in its errors.
+MANIFEST_KEYS = {"--envs": "envs", "--planners": "configs", "--runs": "runs", "--seed": "seed",
+                 "--simulations": "overrides.simulations", "--particles": "overrides.particles"}
+
+
 def spec_from_manifest(outdir: str | Path) -> StudySpec | None:
     """The spec a study folder was started with (None if it holds no study)."""
     manifest = _load_manifest(Path(outdir))
@@ -202,17 +207,13 @@ def spec_from_manifest(outdir: str | Path) -> StudySpec | None:
     d = manifest["definition"]
     try:
         if not isinstance(d["envs"], list) or not isinstance(d["configs"], (dict, list)):
-            raise W2LError("definition.envs must be a list and definition.configs a table")
+            raise input_error(None, None, "definition.envs must be a list and definition.configs a table")
         return make_spec(d["envs"], list(d["configs"]), d["runs"], d["seed"], d["overrides"].get("simulations"),
                          d["overrides"].get("particles"))
-    except W2LError as exc:
+    except MissionError as exc:
         # make_spec names the command-line option; here the value came from the study's own record.
-        text = str(exc)
-        for option, key in (("--envs", "envs"), ("--planners", "configs"), ("--runs", "runs"), ("--seed", "seed"),
-                            ("--simulations", "overrides.simulations"), ("--particles", "overrides.particles")):
-            if text.startswith(option + ": "):
-                text = f"definition.{key}: " + text[len(option) + 2:]
-                break
+        key = MANIFEST_KEYS.get(exc.source)
+        text = f"definition.{key}: {exc.detail}" if key else str(exc)
         raise input_error(Path(outdir) / MANIFEST_NAME, None,
                           f"{text}; the study's record is damaged: start over with --force") from None
 
