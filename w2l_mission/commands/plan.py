@@ -9,7 +9,6 @@ did.
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 
 from w2l_mission.commands._options import add_mission_argument, add_output_arguments, whole_number
 from w2l_mission.sim.configs import PLAN_PLANNERS
@@ -78,14 +77,14 @@ def run(args) -> int:
     from w2l_mission.app.plan import PlanRequest, plan_mission
     from w2l_mission.review import parse_rerun_option
 
-    request = PlanRequest(mission=args.mission, output=args.output, force=args.force, planner=args.planner,
-                          seed=whole_number(args.seed, "--seed", 0), runs=whole_number(args.runs, "--runs", 1),
-                          max_runs=whole_number(args.max_runs, "--max-runs", 1),
-                          simulations=whole_number(args.simulations, "--simulations", 1),
-                          particles=whole_number(args.particles, "--particles", 1),
-                          online_runs=whole_number(args.online_runs, "--online-runs", 0))
+    counts = {"seed": whole_number(args.seed, "--seed", 0), "runs": whole_number(args.runs, "--runs", 1),
+              "max_runs": whole_number(args.max_runs, "--max-runs", 1),
+              "simulations": whole_number(args.simulations, "--simulations", 1),
+              "particles": whole_number(args.particles, "--particles", 1),
+              "online_runs": whole_number(args.online_runs, "--online-runs", 0)}
     review_mode, viewer_url = parse_rerun_option(args.rerun)
-    request = replace(request, review=review_mode)
+    request = PlanRequest(mission=args.mission, output=args.output, force=args.force, planner=args.planner,
+                          review=review_mode, **counts)
     outcome = plan_mission(request, note=lambda text: print(f"note: {text}", file=sys.stderr),
                            progress=_Progress(enabled=not args.quiet and sys.stderr.isatty()))
     _print_summary(outcome)

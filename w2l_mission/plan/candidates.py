@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-from w2l_mission.errors import W2LError
+from w2l_mission.errors import input_error
 from w2l_mission.geo import path as geopath
 from w2l_mission.plan.optimal import Optimum, find_optimum
 from w2l_mission.problems.auv import build_auv_model
@@ -96,7 +96,7 @@ def candidate_clearances(base_m: float, cell_size: float, count: int) -> list[fl
     """The clearances of `count` candidates: the mission's, then `CLEARANCE_FACTOR` times the one before (from
     two cells where the mission's is 0)."""
     if count < 1:
-        raise W2LError(f"route_candidates: must be at least 1, got {count}; 1 plans the searched route alone")
+        raise input_error(None, "route_candidates", f"must be at least 1, got {count}; 1 plans the searched route alone")
     ladder = [float(base_m)]
     step = float(base_m) if base_m > 0 else 2.0 * cell_size / CLEARANCE_FACTOR
     while len(ladder) < count:

@@ -611,7 +611,7 @@ def publish_review(
     """What `w2l plan --rerun MODE` does: "none" writes nothing; "save" writes `path`; "spawn" writes it and
     opens it in the viewer (the file stays, so a viewer failure loses nothing)."""
     if mode not in REVIEW_MODES:
-        raise W2LError(f"--rerun: unknown mode {mode!r}; choose one of {', '.join(REVIEW_MODES)}")
+        raise input_error("--rerun", None, f"unknown mode {mode!r}; choose one of {', '.join(REVIEW_MODES)}")
     if mode == "none":
         return None
     out = write_review(path, scenario_or_grid_and_path, record, schedule=schedule,

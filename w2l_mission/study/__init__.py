@@ -1,4 +1,5 @@
-"""The study (docs/DESIGN.md §6): many runs of each planner configuration in each environment.
+"""The study (docs/DESIGN.md, "The environments of the study" and "Metrics"): many runs of each planner
+configuration in each environment.
 
 `spec` (what runs: environments, configurations, runs, seed; the tasks and their seeds), `executors` (where:
 this process, a process pool, a Dask cluster), `store` (study.json and results.jsonl, read back on --resume),

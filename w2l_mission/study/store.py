@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from w2l_mission.errors import MissionError, OutputError, W2LError, input_error
+from w2l_mission.errors import MissionError, OutputError, input_error
 from w2l_mission.outputs import to_json_value, write_text_atomic
 from w2l_mission.params import PlannerParams
 from w2l_mission.sim import metrics as met
@@ -84,14 +84,14 @@ def without_timing(line: dict) -> dict:
     return {k: v for k, v in line.items() if k not in TIMING_FIELDS}
 
 
-def _corrupt(path: Path, number: int, message: str) -> W2LError:
-    return W2LError(f"{path}: line {number}: {message}; the results file is left as it is: repair or delete "
-                    "that line and --resume again, or start over with --force")
+def _corrupt(path: Path, number: int, message: str) -> MissionError:
+    return input_error(path, f"line {number}", f"{message}; the results file is left as it is: repair or delete "
+                                               "that line and --resume again, or start over with --force")
 
 
 def read_results(path: str | Path, tasks: Sequence[Task] | None = None) -> dict[tuple[str, str, int], dict]:
     """The lines of a results file, keyed by (env, config, run). Any line that is not a complete, valid run
-    summary of this study (given `tasks`) raises W2LError naming its line number."""
+    summary of this study (given `tasks`) raises a MissionError naming its line number."""
     path = Path(path)
     if not path.exists():
         return {}
