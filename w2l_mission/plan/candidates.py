@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 
-from w2l_mission.errors import W2LError
+from w2l_mission.errors import input_error
 from w2l_mission.geo import path as geopath
 from w2l_mission.plan.optimal import Optimum, find_optimum
 from w2l_mission.problems.auv import build_auv_model
@@ -96,7 +96,7 @@ def candidate_clearances(base_m: float, cell_size: float, count: int) -> list[fl
     """The clearances of `count` candidates: the mission's, then `CLEARANCE_FACTOR` times the one before (from
     two cells where the mission's is 0)."""
     if count < 1:
-        raise W2LError(f"route_candidates: must be at least 1, got {count}; 1 plans the searched route alone")
+        raise input_error(None, "route_candidates", f"must be at least 1, got {count}; 1 plans the searched route alone")
     ladder = [float(base_m)]
     step = float(base_m) if base_m > 0 else 2.0 * cell_size / CLEARANCE_FACTOR
     while len(ladder) < count:
@@ -170,11 +170,18 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
                                          optimum_s=time.perf_counter() - began))
     chosen = min(range(len(candidates)),
                  key=lambda k: (candidates[k].mission_time_s, candidates[k].optimum is None, candidates[k].length_m, k))
+    why = _why_chosen(candidates, chosen, user_route=user_route, metric=metric, tried=len(clearances), c_hat=c_hat)
+    return RouteChoice(candidates=candidates, chosen=chosen, why=why)
+
+
+def _why_chosen(candidates: list[RouteCandidate], chosen: int, *, user_route: bool, metric: bool, tried: int,
+                c_hat: float) -> str:
+    """Why `candidates[chosen]` is the route planned, for the report (`tried` clearances were tried)."""
     best = candidates[chosen]
     if len(candidates) == 1:
         why = ("One route: " + ("the user's (map.path)." if user_route else
                                 "the paper's cell model plans its cells." if not metric else
-                                f"the {len(clearances)} clearances tried give the same route." if len(clearances) > 1
+                                f"the {tried} clearances tried give the same route." if tried > 1
                                 else "route_candidates = 1."))
     elif not math.isfinite(best.mission_time_s):
         why = f"No candidate's optimum certifies within the budget {100 * c_hat:g} %; the first is kept."
@@ -184,4 +191,4 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
         why = (f"Chosen: route {chosen + 1} (clearance {best.clearance_m:g} m), {best.fixes} fixes over "
                f"{best.length_m / 1000:.2f} km, at least {saving / 60:.1f} min quicker than the next. A route "
                "whose transit alone is longer than the best mission time is not scored.")
-    return RouteChoice(candidates=candidates, chosen=chosen, why=why)
+    return why
