@@ -102,7 +102,7 @@ class PlannerParams:
     c_hat: float = 0.10               # cost budget: probability of failure
     nu: float = 1.0                   # root mixture tolerance, in widths
     mixture_tolerance: str = "stderr"  # the width: "stderr" (of Q_R - lambda Q_C) or "ucb" (the paper's u(a))
-    root_values: str = "greedy"       # the root's Q: "greedy" (under the subtree's most visited actions) or "mean"
+    root_values: str = "greedy"       # the root's Q: "greedy" (every node below at its best action) or "mean"
     tau: float = 0.0                  # Slater margin for lambda_max; 0 = use c_hat
     lambda_init: float = 0.0
     fix_outside_no_surface: int = 1   # 1 = no fix planned where the dead-reckoned position is in a no-surface zone
