@@ -14,8 +14,9 @@ from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
 from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, _child_slot, borrowed, bracket_multiplier, child_table_size, draw_from_mixture,
-    greedy_root_values, root_mixture, root_std_errs, seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, SETTINGS_T, TOLERANCE_STDERR, _child_slot, borrowed, bracket_multiplier,
+    child_table_size, draw_from_mixture, greedy_root_values, new_tree, pack_settings, root_mixture, root_std_errs,
+    seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
 
 ALL = 0b111
@@ -145,20 +146,46 @@ def test_mixture_tolerance_counts_the_multipliers_bracket_for_a_dearer_action():
     assert mix(n, q_r, q_c, 0b11, 16.5, 0.1, 1.0, lam_width=100.0) == (1, 1, 1.0)
 
 
+def _hand_tree(node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, legal_mask=0b11):
+    """A search tree (`new_tree`) holding the given node statistics and children's lists."""
+    tree = new_tree(len(node_n), n_ha.shape[1])
+    for name, values in (("node_n", node_n), ("n_ha", n_ha), ("q_r", q_r), ("q_c", q_c), ("edge_head", edge_head)):
+        getattr(tree, name)[:] = values
+    tree.edge_child[:len(edge_child)] = edge_child
+    tree.edge_next[:len(edge_next)] = edge_next
+    tree.node_legal[0] = legal_mask
+    return tree
+
+
+def _settings(**changes):
+    """CC-POMCP's packed settings with greedy root values, `changes` applied."""
+    fields = dict(n_actions=2, horizon_mask=0b11, simulations=10, depth=8, gamma=1.0, kappa=0.0, kappa_lambda=0.0,
+                  constrained=True, lam_max=1000.0, alpha=1.0, schedule=LAMBDA_HARMONIC, nu=1.0,
+                  tolerance=TOLERANCE_STDERR, greedy=True)
+    return pack_settings(**{**fields, **changes})
+
+
+def test_the_packed_settings_have_the_compiled_searchs_types_whatever_numbers_they_are_given():
+    from numba import typeof
+
+    assert typeof(_settings(gamma=1, lam_max=np.float32(3.0), simulations=np.int64(5), greedy=1)) == SETTINGS_T
+    with pytest.raises(TypeError):
+        _settings(lambda_max=3.0)   # a misspelt field is refused, not ignored
+
+
 def _bracket(c_hat, lam, tree, resolution=1.0, lam_max=1000.0):
-    node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, horizon_mask, gamma = tree
-    out_r, out_c = np.zeros(n_ha.shape[1]), np.zeros(n_ha.shape[1])
-    hi, width = bracket_multiplier(lam, resolution, lam_max, c_hat, True, len(node_n), n_ha.shape[1], horizon_mask,
-                                   gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, 0b11, out_r, out_c)
+    *arrays, horizon_mask, gamma = tree
+    out_r, out_c = np.zeros(arrays[1].shape[1]), np.zeros(arrays[1].shape[1])
+    hi, width = bracket_multiplier(_hand_tree(*arrays), len(arrays[0]), _settings(lam_max=lam_max,
+                                   horizon_mask=horizon_mask, gamma=gamma), lam, resolution, c_hat, out_r, out_c)
     return hi, width, out_r, out_c
 
 
 def _greedy_cost(tree, lam):
     """Q_C of the root's best action when the tree is valued greedily under `lam`, and those values."""
-    node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next, horizon_mask, gamma = tree
-    out_r, out_c = np.zeros(n_ha.shape[1]), np.zeros(n_ha.shape[1])
-    greedy_root_values(len(node_n), n_ha.shape[1], horizon_mask, gamma, lam, node_n, n_ha, q_r, q_c, edge_head,
-                       edge_child, edge_next, out_r, out_c)
+    *arrays, horizon_mask, gamma = tree
+    out_r, out_c = np.zeros(arrays[1].shape[1]), np.zeros(arrays[1].shape[1])
+    greedy_root_values(_hand_tree(*arrays), len(arrays[0]), horizon_mask, gamma, lam, out_r, out_c)
     return out_c[int(np.argmax(out_r - lam * out_c))], out_r, out_c
 
 
@@ -348,7 +375,7 @@ def test_lambda_stays_within_bounds_and_saturates_when_the_budget_is_infeasible(
     params = replace(paper_params("cc-pomcp"), simulations=300, c_hat=0.0, tau=0.0, alpha=1.0)
     problem = _small_model(params).problem()
     planner = OnlinePlanner(problem, params)
-    planner.lam_max = 2.0  # a small bound to reach quickly
+    planner.settings = planner.settings._replace(lam_max=2.0)  # a small bound to reach quickly
     seed_numba(11)
     # Start next to land with a spread belief: every action has a positive failure cost > c_hat = 0.
     roots = _roots()
@@ -462,9 +489,9 @@ def test_greedy_root_values_replace_the_subtrees_exploration_by_its_best_action_
     edge_head = np.array([[0, -1], [-1, -1]], np.int64)
     edge_child, edge_next = arr(1, dtype=np.int64), arr(-1, dtype=np.int64)
     out_r, out_c = np.zeros(2), np.zeros(2)
+    tree = _hand_tree(node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next)
     for lam, (child_r, child_c) in ((0.0, (50, 0.5)), (200.0, (10, 0.1))):
-        greedy_root_values(2, 2, 0b01, gamma, lam, node_n, n_ha, q_r, q_c, edge_head, edge_child, edge_next,
-                           out_r, out_c)
+        greedy_root_values(tree, 2, 0b01, gamma, lam, out_r, out_c)
         greedy_r = np.mean([2 + gamma * g for g in [child_r] * 4 + [6]])
         greedy_c = np.mean([gamma * g for g in [child_c] * 4 + [0.2]])
         np.testing.assert_allclose(out_r, [greedy_r, 4.0], rtol=1e-12)
@@ -472,8 +499,8 @@ def test_greedy_root_values_replace_the_subtrees_exploration_by_its_best_action_
     # action 1 does not advance the horizon: its continuations are not discounted
     q_r1 = q_r.copy()
     q_r1[0, 0] = np.mean([2 + g for g in conts_r])
-    greedy_root_values(2, 2, 0b10, gamma, 200.0, node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next, out_r,
-                       out_c)
+    greedy_root_values(_hand_tree(node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next), 2, 0b10, gamma, 200.0,
+                       out_r, out_c)
     assert out_r[0] == pytest.approx(np.mean([2 + g for g in [10, 10, 10, 10, 6]]), rel=1e-12)
 
 

@@ -18,8 +18,8 @@ from w2l_mission.solver.interface import (
     LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Problem, entry_point, first_class,
 )
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB, search, steps_cap, ucb_tables,
-    update_c_hat,
+    DECIDED, LAMBDA_CONSTANT, LAMBDA_HARMONIC, NO_LEGAL_ACTION, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB,
+    GenerativeModel, RootValues, pack_settings, search, steps_cap, update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
@@ -82,6 +82,19 @@ def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
     return (r_max - r_min) * (discounted + other_steps) / tau
 
 
+class NoDecision(RuntimeError):
+    """The search could not choose an action, so `decide` has none to return (as BasicPOMCP's
+    AllSamplesTerminal): the problem allows no action at the root belief, or no simulation reached one.
+
+    Every problem promises a legal action in every state it can reach (`solver.interface`), so this is a
+    problem's bug, and a run stops on it rather than being handed an action the problem did not allow."""
+
+
+_NO_DECISION_REASONS = {
+    NO_LEGAL_ACTION: "the problem allows no action at the root belief (its legal mask is 0 at {state})",
+}
+
+
 @dataclass
 class Decision:
     action: int
@@ -128,17 +141,8 @@ class OnlinePlanner:
         # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md §3); the paper's
         # horizon in steps is its depth as given.
         self.depth = max(int(params.depth), int(problem.min_depth)) if params.horizon == "moves" else int(params.depth)
-        self.lam_max = (lambda_max(replace(params, depth=self.depth), problem.r_min, problem.r_max)
-                        if self.constrained else 0.0)
-        self._n = np.zeros(problem.n_actions, np.int64)
-        self._qr = np.zeros(problem.n_actions, np.float64)
-        self._qc = np.zeros(problem.n_actions, np.float64)
-        self._se = np.zeros(problem.n_actions, np.float64)
-        # Resolved once: the problem's functions as first-class values, and the compiled search.
-        self._step = first_class(problem.step, STEP_SIG)
-        self._rollout = first_class(problem.rollout, ROLLOUT_SIG)
-        self._legal = first_class(problem.legal, LEGAL_SIG)
-        self._search = entry_point(search, SEARCH_SIG)
+        lam_bound = (lambda_max(replace(params, depth=self.depth), problem.r_min, problem.r_max)
+                     if self.constrained else 0.0)
         every_action = (1 << problem.n_actions) - 1
         self.horizon_mask = (int(problem.horizon_actions) if params.horizon == "moves" and problem.horizon_actions >= 0
                              else every_action)
@@ -146,23 +150,38 @@ class OnlinePlanner:
         # scalarized reward spans (R_max - R_min) + lambda*C_max.
         r_range = problem.r_max - problem.r_min
         self.kappa_lambda = float(params.kappa) * problem.c_max / r_range if r_range > 0 else 0.0
-        self.schedule = LAMBDA_SCHEDULES[params.lambda_step]
-        self._ucb_tables = ucb_tables(params.simulations)
+        # Resolved once: the problem's functions as first-class values, the settings as the search's record,
+        # and the compiled search.
+        self._model = GenerativeModel(first_class(problem.step, STEP_SIG), first_class(problem.rollout, ROLLOUT_SIG),
+                                      first_class(problem.legal, LEGAL_SIG), problem.mi, problem.mf)
+        self.settings = pack_settings(
+            n_actions=problem.n_actions, horizon_mask=self.horizon_mask, simulations=params.simulations,
+            depth=self.depth, gamma=params.gamma, kappa=params.kappa, kappa_lambda=self.kappa_lambda,
+            constrained=self.constrained, lam_max=lam_bound, alpha=params.alpha,
+            schedule=LAMBDA_SCHEDULES[params.lambda_step], nu=params.nu,
+            tolerance=TOLERANCES[params.mixture_tolerance], greedy=params.root_values == "greedy")
+        self._root = RootValues(np.zeros(problem.n_actions, np.int64), np.zeros(problem.n_actions, np.float64),
+                                np.zeros(problem.n_actions, np.float64), np.zeros(problem.n_actions, np.float64))
+        self._search = entry_point(search, SEARCH_SIG)
+
+    @property
+    def lam_max(self) -> float:
+        return self.settings.lam_max
 
     def decide(self, root_particles: np.ndarray) -> Decision:
-        p, pr = self.params, self.problem
+        """The search's decision from the root belief; raises NoDecision where it has none."""
         particles = np.ascontiguousarray(root_particles, dtype=STATE_DTYPE)
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
-        action, a_lo, a_hi, p_lo, lam, nodes = self._search(
-            self._step, self._rollout, self._legal, pr.mi, pr.mf, particles, pr.n_actions, self.horizon_mask,
-            int(p.simulations), self.depth, float(p.gamma), float(p.kappa), self.kappa_lambda, self.constrained,
-            self.lam, self.lam_max, float(p.alpha), self.schedule, self.c_hat, float(p.nu),
-            TOLERANCES[p.mixture_tolerance], p.root_values == "greedy", *self._ucb_tables, self._n, self._qr, self._qc,
-            self._se)
+        status, action, a_lo, a_hi, p_lo, lam, nodes = self._search(self._model, particles, self.settings, self.lam,
+                                                                    self.c_hat, self._root)
+        if status != DECIDED:
+            reason = _NO_DECISION_REASONS.get(status, "no simulation reached a legal action")
+            raise NoDecision(f"no decision possible: {reason.format(state=particles[0].tolist())}")
         self.lam = lam
+        root = self._root
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                        self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy())
+                        root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy())
 
     def observe(self, decision: Decision, cost: float, expected_cost: float = math.nan) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).

@@ -18,6 +18,8 @@ they can be tested against docs/DESIGN.md §3's formulas on hand-made statistics
 
 from __future__ import annotations
 
+from typing import NamedTuple, get_type_hints
+
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
@@ -239,20 +241,138 @@ def _child_slot(key, obs, shift):
     return np.int64(mixed >> np.uint64(shift))
 
 
+# --- the records the compiled search takes --------------------------------------------------------------
+# Named tuples: numba compiles a field's read to a register, caches functions over them (their types pickle by
+# the class's name), and a caller cannot swap two same-typed values by their position.
+class GenerativeModel(NamedTuple):
+    """The problem as the search simulates it (`solver.interface`): its compiled functions as first-class
+    values (`interface.first_class`) and the parameter arrays passed to them untouched."""
+
+    step: object        # STEP_SIG
+    rollout: object     # ROLLOUT_SIG
+    legal: object       # LEGAL_SIG
+    mi: np.ndarray      # int64, C-contiguous
+    mf: np.ndarray      # float64, C-contiguous
+
+
+MODEL_T = types.NamedTuple((STEP_T, ROLLOUT_T, LEGAL_T, MI_T, MF_T), GenerativeModel)
+
+
+class PackedSettings(NamedTuple):
+    """A search's settings, fixed for a planner (`pack_settings` builds it from checked values)."""
+
+    n_actions: int
+    horizon_mask: int       # bit a set = action a advances the horizon
+    simulations: int
+    depth: int              # horizon-advancing steps a simulation looks ahead
+    gamma: float
+    kappa: float            # exploration on the rewards' scale ...
+    kappa_lambda: float     # ... and its growth per unit of lambda
+    constrained: bool       # CC-POMCP, else POMCP (no lambda)
+    lam_max: float
+    alpha: float            # lambda's step size
+    schedule: int           # LAMBDA_CONSTANT or LAMBDA_HARMONIC
+    nu: float               # the root mixture's tolerance, in standard errors
+    tolerance: int          # TOLERANCE_STDERR or TOLERANCE_UCB
+    greedy: bool            # root values under the greedy subtree policy, else the running means
+    sqrt_log: np.ndarray    # ucb_tables(simulations)
+    inv_sqrt: np.ndarray
+
+
+SETTINGS_T = types.NamedTuple((types.int64,) * 4 + (types.float64,) * 3 + (types.boolean,) + (types.float64,) * 2
+                              + (types.int64, types.float64, types.int64, types.boolean)
+                              + (types.float64[::1],) * 2, PackedSettings)
+
+
+def pack_settings(**scalars) -> PackedSettings:
+    """The record from its scalar fields by name (every field but the UCB tables, which follow from
+    `simulations`), each converted to its compiled type: the entry point unboxes by its signature, so a
+    Python int where a float64 is expected must not reach it as an int. The values are the caller's to check
+    (`planner.check_planner_params`)."""
+    hints = get_type_hints(PackedSettings)   # int, float or bool: each is its own conversion
+    unknown = set(scalars) - set(hints) | set(scalars) & {"sqrt_log", "inv_sqrt"}
+    if unknown:
+        raise TypeError(f"pack_settings: no scalar field {', '.join(sorted(unknown))}")
+    typed = {name: hints[name](value) for name, value in scalars.items()}
+    sqrt_log, inv_sqrt = ucb_tables(typed["simulations"])
+    return PackedSettings(**typed, sqrt_log=sqrt_log, inv_sqrt=inv_sqrt)
+
+
+class Tree(NamedTuple):
+    """The search tree (`new_tree`): per node, per (node, action), the children's lists and the walk's table."""
+
+    node_n: np.ndarray      # N(h)
+    node_legal: np.ndarray  # the legal-action bitmask
+    n_ha: np.ndarray        # N(ha), (nodes, actions)
+    q_r: np.ndarray         # running means of the return and the cost, (nodes, actions)
+    q_c: np.ndarray
+    edge_head: np.ndarray   # (node, action)'s first edge to a child, -1 = none
+    edge_child: np.ndarray  # per edge: the child node and the next sibling's edge (-1 = the last)
+    edge_next: np.ndarray
+    child_key: np.ndarray   # the walk's table: node * actions + action (-1 = a free slot), observation, child
+    child_obs: np.ndarray
+    child_node: np.ndarray
+    child_shift: int        # `_child_slot`'s shift for the table's size
+    s_rr: np.ndarray        # the root's sums of G_R^2, G_R*G_C and G_C^2 per action
+    s_rc: np.ndarray
+    s_cc: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def new_tree(max_nodes, n_actions):
+    """An empty tree for `max_nodes` nodes (a search adds at most one a simulation: simulations + 1)."""
+    table_size, shift = child_table_size(max_nodes)
+    return Tree(np.zeros(max_nodes, np.int64), np.zeros(max_nodes, np.int64),
+                np.zeros((max_nodes, n_actions), np.int64), np.zeros((max_nodes, n_actions), np.float64),
+                np.zeros((max_nodes, n_actions), np.float64), np.full((max_nodes, n_actions), -1, np.int64),
+                np.empty(max_nodes, np.int64), np.empty(max_nodes, np.int64), np.full(table_size, -1, np.int64),
+                np.empty(table_size, np.int64), np.empty(table_size, np.int64), shift,
+                np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64))
+
+
+class Walk(NamedTuple):
+    """One simulation's scratch: its steps in the tree (at most `steps_cap(depth)`) and the state it moves."""
+
+    node: np.ndarray
+    action: np.ndarray
+    r: np.ndarray
+    c: np.ndarray
+    g: np.ndarray           # the discount factor applied to what follows the step
+    state: np.ndarray
+    no_se: np.ndarray       # zeros per action: the lambda update's root policy takes exact estimates
+
+
+@njit(cache=True, nogil=True)
+def new_walk(max_len, n_actions, state_dim):
+    return Walk(np.empty(max_len, np.int64), np.empty(max_len, np.int64), np.empty(max_len, np.float64),
+                np.empty(max_len, np.float64), np.empty(max_len, np.float64), np.empty(state_dim, STATE_DTYPE),
+                np.zeros(n_actions, np.float64))
+
+
+class RootValues(NamedTuple):
+    """What the search leaves of the root, per action: N(ha), and the Q_R, Q_C and standard errors of
+    Q_R - lam Q_C that its policy was computed from."""
+
+    n: np.ndarray           # int64
+    q_r: np.ndarray
+    q_c: np.ndarray
+    se: np.ndarray
+
+
+ROOT_T = types.NamedTuple((types.int64[::1],) + (types.float64[::1],) * 3, RootValues)
+
+# The search's outcome: a decision, or why none was possible (then no action is returned: -1).
+DECIDED, NO_LEGAL_ACTION, NOT_SIMULATED = 0, 1, 2
+
 # --- the search -----------------------------------------------------------------------------------------
-SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.float64, types.float64, types.int64))(
-    STEP_T, ROLLOUT_T, LEGAL_T, MI_T, MF_T,
+SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.int64, types.float64, types.float64,
+                          types.int64))(   # status, action, a_lo, a_hi, p_lo, lambda, nodes
+    MODEL_T,
     types.float64[:, ::1],          # root particles, one state per row
-    types.int64, types.int64,       # number of actions, bitmask of the actions that advance the horizon
-    types.int64, types.int64,       # simulations, depth (horizon-advancing steps)
-    types.float64, types.float64, types.float64,  # gamma, kappa, kappa per unit of lambda
-    types.boolean,                  # constrained (CC-POMCP) or not (POMCP)
-    types.float64, types.float64, types.float64, types.int64,  # lambda, lambda_max, alpha, lambda schedule
-    types.float64, types.float64, types.int64,   # c_hat, nu, mixture tolerance
-    types.boolean,                  # root values under the greedy subtree policy (else the running means)
-    types.float64[::1], types.float64[::1],  # ucb_tables(simulations)
-    types.int64[::1], types.float64[::1], types.float64[::1], types.float64[::1],  # out: root N(ha), Q_R, Q_C,
-)                                                                                  # std. error of Q_R - lam Q_C
+    SETTINGS_T,
+    types.float64, types.float64,   # lambda, c_hat
+    ROOT_T,                         # out: the root's statistics
+)
 
 
 TOLERANCE_STDERR, TOLERANCE_UCB = 0, 1  # the root mixture's near-best tolerance (PlannerParams.mixture_tolerance)
@@ -268,8 +388,7 @@ def ucb_widths(n_ha, out, out_cost):
 
 
 @njit(cache=True, nogil=True)
-def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_ha, q_r, q_c, edge_head,
-                       edge_child, edge_next, root_qr, root_qc):
+def greedy_root_values(tree, n_nodes, horizon_mask, gamma, lam, root_qr, root_qc):
     """The root's Q_R and Q_C under the greedy policy below it, instead of the running means.
 
     A running mean Q(h, a) averages every simulation through (h, a), the exploratory ones deeper in the tree
@@ -287,6 +406,9 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_h
     Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running means are all it needs. Children are
     created after their parents, so one pass from the last node back to the root suffices.
     """
+    node_n, n_ha, q_r, q_c = tree.node_n, tree.n_ha, tree.q_r, tree.q_c
+    edge_head, edge_child, edge_next = tree.edge_head, tree.edge_child, tree.edge_next
+    n_actions = n_ha.shape[1]
     v_r = np.zeros(n_nodes, np.float64)   # V - V_mean, per node
     v_c = np.zeros(n_nodes, np.float64)
     for node in range(n_nodes - 1, -1, -1):
@@ -321,17 +443,15 @@ def greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_h
 
 
 @njit(cache=True, nogil=True)
-def root_values_at(lam, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head, edge_child,
-                   edge_next, root_qr, root_qc):
+def root_values_at(tree, n_nodes, settings, lam, root_qr, root_qc):
     """The root's Q_R and Q_C into `root_qr`, `root_qc`: under the greedy policy below it for the multiplier
     `lam` (`greedy_root_values`), or the running means, which do not depend on lambda."""
-    if greedy:
-        greedy_root_values(n_nodes, n_actions, horizon_mask, gamma, lam, node_n, n_ha, q_r, q_c, edge_head,
-                           edge_child, edge_next, root_qr, root_qc)
+    if settings.greedy:
+        greedy_root_values(tree, n_nodes, settings.horizon_mask, settings.gamma, lam, root_qr, root_qc)
     else:
-        for a in range(n_actions):
-            root_qr[a] = q_r[0, a]
-            root_qc[a] = q_c[0, a]
+        for a in range(tree.q_r.shape[1]):
+            root_qr[a] = tree.q_r[0, a]
+            root_qc[a] = tree.q_c[0, a]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -347,8 +467,7 @@ def best_root_cost(n_ha, root_qr, root_qc, legal_mask, lam):
 
 
 @njit(cache=True, nogil=True)
-def bracket_multiplier(lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha,
-                       q_r, q_c, edge_head, edge_child, edge_next, legal_mask, root_qr, root_qc):
+def bracket_multiplier(tree, n_nodes, settings, lam, resolution, c_hat, root_qr, root_qc):
     """The multiplier of the tree's own values, bracketed: (lam_hi, width), with the root's values under lam_hi
     left in `root_qr`, `root_qc` (docs/DESIGN.md §3).
 
@@ -364,8 +483,8 @@ def bracket_multiplier(lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actio
     0 with the budget met takes no pass more than the root's values did before, one that ends within a step
     of the multiplier one more.
     """
-    root_values_at(lam, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                   edge_child, edge_next, root_qr, root_qc)
+    n_ha, legal_mask, lam_max = tree.n_ha, tree.node_legal[0], settings.lam_max
+    root_values_at(tree, n_nodes, settings, lam, root_qr, root_qc)
     at = lam   # the multiplier the values in root_qr, root_qc are for
     step = resolution if resolution > 0.0 else lam_max
     if best_root_cost(n_ha[0], root_qr, root_qc, legal_mask, lam) <= c_hat:
@@ -374,8 +493,7 @@ def bracket_multiplier(lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actio
             if hi <= 0.0:
                 return 0.0, 0.0
             lo = hi - step if hi - step > 0.0 else 0.0
-            root_values_at(lo, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                           edge_child, edge_next, root_qr, root_qc)
+            root_values_at(tree, n_nodes, settings, lo, root_qr, root_qc)
             at = lo
             if best_root_cost(n_ha[0], root_qr, root_qc, legal_mask, lo) > c_hat:
                 break
@@ -387,8 +505,7 @@ def bracket_multiplier(lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actio
             if lo >= lam_max:
                 return lam_max, 0.0
             hi = lo + step if lo + step < lam_max else lam_max
-            root_values_at(hi, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                           edge_child, edge_next, root_qr, root_qc)
+            root_values_at(tree, n_nodes, settings, hi, root_qr, root_qc)
             at = hi
             if best_root_cost(n_ha[0], root_qr, root_qc, legal_mask, hi) <= c_hat:
                 break
@@ -396,16 +513,14 @@ def bracket_multiplier(lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actio
             step *= 2.0
     while hi - lo > resolution:
         mid = 0.5 * (lo + hi)
-        root_values_at(mid, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                       edge_child, edge_next, root_qr, root_qc)
+        root_values_at(tree, n_nodes, settings, mid, root_qr, root_qc)
         at = mid
         if best_root_cost(n_ha[0], root_qr, root_qc, legal_mask, mid) <= c_hat:
             hi = mid
         else:
             lo = mid
     if at != hi:
-        root_values_at(hi, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                       edge_child, edge_next, root_qr, root_qc)
+        root_values_at(tree, n_nodes, settings, hi, root_qr, root_qc)
     return hi, hi - lo
 
 
@@ -418,28 +533,32 @@ def steps_cap(depth):
 
 
 @njit(cache=True, nogil=True)
-def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
-              update_lam, lam, lam_max, alpha, schedule, c_hat, sqrt_log, inv_sqrt, node_n, node_legal, n_ha, q_r,
-              q_c, edge_head, edge_child, edge_next, child_key, child_obs, child_node, shift, path_node,
-              path_action, path_r, path_c, path_g, s_rr, s_rc, s_cc, no_se, state):
-    """`search`'s simulations on its preallocated tree (node 0, the root, set up); returns (lambda, nodes).
+def _simulate(model, particles, settings, tree, walk, update_lam, lam, c_hat):
+    """`search`'s simulations on its preallocated `tree` (node 0, the root, set up); returns (lambda, nodes).
 
-    The walk binds its arrays at every step -- the problem's step and default policy take the state and the
-    parameter arrays, the inlined UCB choice takes rows of the tree and the bonus tables -- and numba counts a
-    reference at each binding: an atomic increment and decrement, which made a quarter of a decision (perf on
-    benchmarks/bench_planner.py's ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk
-    uses `borrowed` views, which have no count: the caller holds every array for the length of the call.
+    One function, walk, expansion and backup together, for speed: the walk binds its arrays at every step --
+    the problem's step and default policy take the state and the parameter arrays, the inlined UCB choice
+    takes rows of the tree and the bonus tables -- and numba counts a reference at each binding: an atomic
+    increment and decrement, which made a quarter of a decision (perf on benchmarks/bench_planner.py's
+    ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk uses `borrowed` views, which
+    have no count, bound once here from the records: the caller holds every array for the length of the call.
     """
-    mi, mf, particles, sqrt_log, inv_sqrt = (borrowed(mi), borrowed(mf), borrowed(particles), borrowed(sqrt_log),
-                                             borrowed(inv_sqrt))
-    node_n, node_legal, n_ha = borrowed(node_n), borrowed(node_legal), borrowed(n_ha)
-    q_r, q_c = borrowed(q_r), borrowed(q_c)
-    edge_head, edge_child, edge_next = borrowed(edge_head), borrowed(edge_child), borrowed(edge_next)
-    child_key, child_obs, child_node = borrowed(child_key), borrowed(child_obs), borrowed(child_node)
+    step, rollout, legal = model.step, model.rollout, model.legal
+    mi, mf, particles = borrowed(model.mi), borrowed(model.mf), borrowed(particles)
+    sqrt_log, inv_sqrt = borrowed(settings.sqrt_log), borrowed(settings.inv_sqrt)
+    horizon_mask, simulations, depth, gamma = settings.horizon_mask, settings.simulations, settings.depth, settings.gamma
+    kappa, kappa_lambda, lam_max, alpha, schedule = (settings.kappa, settings.kappa_lambda, settings.lam_max,
+                                                     settings.alpha, settings.schedule)
+    node_n, node_legal, n_ha = borrowed(tree.node_n), borrowed(tree.node_legal), borrowed(tree.n_ha)
+    q_r, q_c = borrowed(tree.q_r), borrowed(tree.q_c)
+    edge_head, edge_child, edge_next = borrowed(tree.edge_head), borrowed(tree.edge_child), borrowed(tree.edge_next)
+    child_key, child_obs, child_node = borrowed(tree.child_key), borrowed(tree.child_obs), borrowed(tree.child_node)
+    shift = tree.child_shift
     table_mask = child_key.shape[0] - 1
-    path_node, path_action, path_r, path_c, path_g = (borrowed(path_node), borrowed(path_action), borrowed(path_r),
-                                                      borrowed(path_c), borrowed(path_g))
-    s_rr, s_rc, s_cc, no_se, state = borrowed(s_rr), borrowed(s_rc), borrowed(s_cc), borrowed(no_se), borrowed(state)
+    path_node, path_action, path_r, path_c, path_g = (borrowed(walk.node), borrowed(walk.action), borrowed(walk.r),
+                                                      borrowed(walk.c), borrowed(walk.g))
+    s_rr, s_rc, s_cc = borrowed(tree.s_rr), borrowed(tree.s_rc), borrowed(tree.s_cc)
+    no_se, state = borrowed(walk.no_se), borrowed(walk.state)
     n_particles, state_dim = particles.shape
     max_len = path_node.shape[0]
     n_actions = n_ha.shape[1]
@@ -521,93 +640,79 @@ def _simulate(step, rollout, legal, mi, mf, particles, horizon_mask, simulations
     return lam, n_nodes
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _visited(n_ha, legal_mask):
+    """Whether some legal action has a simulation."""
+    for a in range(n_ha.shape[0]):
+        if (legal_mask >> a) & 1 and n_ha[a] > 0:
+            return True
+    return False
+
+
 @njit(SEARCH_SIG, cache=True, nogil=True)
-def search(step, rollout, legal, mi, mf, particles, n_actions, horizon_mask, simulations, depth, gamma, kappa,
-           kappa_lambda, constrained, lam, lam_max, alpha, schedule, c_hat, nu, tolerance, greedy, sqrt_log, inv_sqrt,
-           out_n, out_qr, out_qc, out_se):
+def search(model, particles, settings, lam, c_hat, root):
     """Plan one real step from the root belief `particles`.
 
-    Returns (action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (constrained=False) ignores lambda and plays
-    argmax Q_R (returned as a_lo = a_hi = action, p_lo = 1). CC-POMCP updates lambda after every simulation
-    with a~ drawn from the greedy root policy -- only where the root has a choice: with one legal action the
-    constraint cannot change what is played, and lambda would only wind up -- and plays the root mixture,
-    with the stderr tolerance at the top of the bracket that holds the multiplier of the root's values
-    (`bracket_multiplier`; the lambda returned, carried to the next step, stays the search's). `out_qr`,
-    `out_qc`, `out_se` are the root's values and standard errors the policy was computed from.
+    Returns (status, action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (`settings.constrained` false) ignores
+    lambda and plays argmax Q_R (returned as a_lo = a_hi = action, p_lo = 1). CC-POMCP updates lambda after
+    every simulation with a~ drawn from the greedy root policy -- only where the root has a choice: with one
+    legal action the constraint cannot change what is played, and lambda would only wind up -- and plays the
+    root mixture, with the stderr tolerance at the top of the bracket that holds the multiplier of the root's
+    values (`bracket_multiplier`; the lambda returned, carried to the next step, stays the search's). `root`
+    receives the root's visits and the values and standard errors the policy was computed from.
 
-    The horizon (docs/DESIGN.md §3): a simulation ends after `depth` steps of the actions in `horizon_mask`
-    (for the AUV a move: the horizon is a stretch of route), and the discount acts on those steps only. A step
-    outside the mask (a fix) does not bring the end of the look-ahead closer, so it cannot make the risk ahead
-    look smaller by pushing part of it beyond the horizon or further into the discounted future; a shorter
-    remaining window is never what makes an action look safer. The walk in the tree takes at most
-    `steps_cap(depth)` steps, the rollout then the rest of the horizon.
+    The status is DECIDED, or why no action could be chosen, with action -1 and nothing drawn from the random
+    stream: NO_LEGAL_ACTION where the problem allows nothing at the root (`particles[0]`'s legal mask is 0),
+    NOT_SIMULATED where no simulation reached a legal root action (`settings.simulations` 0).
+
+    The horizon (docs/DESIGN.md, "The planners"): a simulation ends after `depth` steps of the actions in
+    `horizon_mask` (for the AUV a move: the horizon is a stretch of route), and the discount acts on those
+    steps only. A step outside the mask (a fix) does not bring the end of the look-ahead closer, so it cannot
+    make the risk ahead look smaller by pushing part of it beyond the horizon or further into the discounted
+    future; a shorter remaining window is never what makes an action look safer. The walk in the tree takes
+    at most `steps_cap(depth)` steps, the rollout then the rest of the horizon.
     """
-    n_particles, state_dim = particles.shape
-    max_nodes = simulations + 1
-    max_len = steps_cap(depth)
-    node_n = np.zeros(max_nodes, np.int64)
-    node_legal = np.zeros(max_nodes, np.int64)
-    n_ha = np.zeros((max_nodes, n_actions), np.int64)
-    q_r = np.zeros((max_nodes, n_actions), np.float64)
-    q_c = np.zeros((max_nodes, n_actions), np.float64)
-    edge_head = np.full((max_nodes, n_actions), -1, np.int64)
-    table_size, shift = child_table_size(max_nodes)
-    child_key = np.full(table_size, -1, np.int64)
-    child_obs = np.empty(table_size, np.int64)
-    child_node = np.empty(table_size, np.int64)
-    edge_child = np.empty(max_nodes, np.int64)
-    edge_next = np.empty(max_nodes, np.int64)
-    path_node = np.empty(max_len, np.int64)
-    path_action = np.empty(max_len, np.int64)
-    path_r = np.empty(max_len, np.float64)
-    path_c = np.empty(max_len, np.float64)
-    path_g = np.empty(max_len, np.float64)   # the discount factor applied to what follows the step
-    s_rr = np.zeros(n_actions, np.float64)   # root sums of G_R^2, G_R*G_C, G_C^2 per action
-    s_rc = np.zeros(n_actions, np.float64)
-    s_cc = np.zeros(n_actions, np.float64)
-    no_se = np.zeros(n_actions, np.float64)
-    cost_err = np.zeros(n_actions, np.float64)
-    state = np.empty(state_dim, STATE_DTYPE)
-
     root_state = np.ascontiguousarray(particles[0])
-    node_legal[0] = legal(root_state, mi, mf)
-    root_choice = (node_legal[0] & (node_legal[0] - 1)) != 0   # two or more legal actions
+    root_legal = model.legal(root_state, model.mi, model.mf)
+    if root_legal == 0:
+        return NO_LEGAL_ACTION, -1, -1, -1, 1.0, lam, 1
+    n_actions, constrained, simulations = settings.n_actions, settings.constrained, settings.simulations
+    tree = new_tree(simulations + 1, n_actions)
+    walk = new_walk(steps_cap(settings.depth), n_actions, particles.shape[1])
+    tree.node_legal[0] = root_legal
+    root_choice = (root_legal & (root_legal - 1)) != 0   # two or more legal actions
     update_lam = constrained and root_choice
-    use_lam = lam if constrained else 0.0
-    use_lam, n_nodes = _simulate(
-        step, rollout, legal, mi, mf, particles, horizon_mask, simulations, depth, gamma, kappa, kappa_lambda,
-        update_lam, use_lam, lam_max, alpha, schedule, c_hat, sqrt_log, inv_sqrt, node_n, node_legal, n_ha, q_r, q_c,
-        edge_head, edge_child, edge_next, child_key, child_obs, child_node, shift, path_node, path_action, path_r,
-        path_c, path_g, s_rr, s_rc, s_cc, no_se, state)
-
+    use_lam, n_nodes = _simulate(model, particles, settings, tree, walk, update_lam, lam if constrained else 0.0,
+                                 c_hat)
+    n_ha = tree.n_ha
     for a in range(n_actions):
-        out_n[a] = n_ha[0, a]
+        root.n[a] = n_ha[0, a]
+    if not _visited(n_ha[0], root_legal):
+        return NOT_SIMULATED, -1, -1, -1, 1.0, lam, n_nodes
+
     # the multiplier the root's policy is computed for, and the width of the bracket that holds it
     policy_lam, lam_width = use_lam, 0.0
-    resolution = (alpha if schedule == LAMBDA_HARMONIC else 1.0) * lam_max / (simulations + 1.0)
-    if update_lam and tolerance == TOLERANCE_STDERR and 0.0 < resolution < np.inf:
-        policy_lam, lam_width = bracket_multiplier(
-            use_lam, resolution, lam_max, c_hat, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r,
-            q_c, edge_head, edge_child, edge_next, node_legal[0], out_qr, out_qc)
+    schedule, lam_max = settings.schedule, settings.lam_max
+    resolution = (settings.alpha if schedule == LAMBDA_HARMONIC else 1.0) * lam_max / (simulations + 1.0)
+    if update_lam and settings.tolerance == TOLERANCE_STDERR and 0.0 < resolution < np.inf:
+        policy_lam, lam_width = bracket_multiplier(tree, n_nodes, settings, use_lam, resolution, c_hat, root.q_r,
+                                                   root.q_c)
     else:
-        root_values_at(use_lam, greedy, n_nodes, n_actions, horizon_mask, gamma, node_n, n_ha, q_r, q_c, edge_head,
-                       edge_child, edge_next, out_qr, out_qc)
-    if tolerance == TOLERANCE_UCB:
-        ucb_widths(n_ha[0], out_se, cost_err)
+        root_values_at(tree, n_nodes, settings, use_lam, root.q_r, root.q_c)
+    cost_err = np.zeros(n_actions, np.float64)
+    if settings.tolerance == TOLERANCE_UCB:
+        ucb_widths(n_ha[0], root.se, cost_err)
     else:
-        root_std_errs(n_ha[0], q_r[0], q_c[0], s_rr, s_rc, s_cc, policy_lam, out_se, cost_err)
+        root_std_errs(n_ha[0], tree.q_r[0], tree.q_c[0], tree.s_rr, tree.s_rc, tree.s_cc, policy_lam, root.se,
+                      cost_err)
 
     if constrained:
-        lo, hi, p = root_mixture(n_ha[0], out_qr, out_qc, node_legal[0], policy_lam, c_hat, nu, out_se, cost_err,
-                                 lam_width)
+        lo, hi, p = root_mixture(n_ha[0], root.q_r, root.q_c, root_legal, policy_lam, c_hat, settings.nu, root.se,
+                                 cost_err, lam_width)
         action = draw_from_mixture(lo, hi, p)
-        return action, lo, hi, p, use_lam, n_nodes
+        return DECIDED, action, lo, hi, p, use_lam, n_nodes
     best, best_value = -1, -np.inf
     for a in range(n_actions):
-        if (node_legal[0] >> a) & 1 and n_ha[0, a] > 0 and out_qr[a] > best_value:
-            best, best_value = a, out_qr[a]
-    if best < 0:  # no simulation ran: the lowest legal action
-        for a in range(n_actions - 1, -1, -1):
-            if (node_legal[0] >> a) & 1:
-                best = a
-    return best, best, best, 1.0, lam, n_nodes
+        if (root_legal >> a) & 1 and n_ha[0, a] > 0 and root.q_r[a] > best_value:
+            best, best_value = a, root.q_r[a]
+    return DECIDED, best, best, best, 1.0, lam, n_nodes
