@@ -12,9 +12,10 @@ from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
-from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
+from w2l_mission.solver.interface import LEGAL_SIG, NO_OBSERVATION, ROLLOUT_SIG, STEP_SIG, Problem
+from w2l_mission.solver.planner import Decision, NoDecision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, SETTINGS_T, TOLERANCE_STDERR, _child_slot, borrowed, bracket_multiplier,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, NOT_SIMULATED, SETTINGS_T, TOLERANCE_STDERR, _child_slot, borrowed, bracket_multiplier,
     child_table_size, draw_from_mixture, greedy_root_values, new_tree, pack_settings, root_mixture, root_std_errs,
     seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
@@ -570,3 +571,71 @@ def test_the_horizon_spans_the_routes_longest_stretch_without_a_safe_fix():
     paper = OnlinePlanner(model.problem(), paper_params("cc-pomcp"))
     assert paper.depth == 8  # the paper's horizon is its own
     assert build_auv_model(builtin_scenario("training-nolanes"), default_params("cc-pomcp")).min_depth == 1
+
+
+# --- no decision possible ---------------------------------------------------------------------------------
+DEAD_END = 3   # the position on a line from which the dead-end problem allows nothing
+
+
+@njit(STEP_SIG)
+def _dead_end_step(state, action, mi, mf):
+    """Action 0 goes one step along the line (reward 1), action 1 waits (reward 0)."""
+    if action == 0:
+        state[0] += 1.0
+    return (1.0 if action == 0 else 0.0), 0.0, np.int64(NO_OBSERVATION), False
+
+
+@njit(ROLLOUT_SIG)
+def _dead_end_rollout(state, steps_left, gamma, mi, mf):
+    return 0.0, 0.0
+
+
+@njit(LEGAL_SIG)
+def _dead_end_legal(state, mi, mf):
+    return np.int64(0) if state[0] >= mi[0] else np.int64(0b11)
+
+
+def _dead_end_planner(name):
+    problem = Problem(_dead_end_step, _dead_end_rollout, _dead_end_legal, np.array([DEAD_END], np.int64),
+                      np.zeros(1), n_actions=2, r_min=0.0, r_max=1.0)
+    return OnlinePlanner(problem, replace(paper_params(name), simulations=200, depth=6))
+
+
+@pytest.mark.parametrize("name", ["pomcp", "cc-pomcp"])
+def test_a_root_where_the_problem_allows_nothing_is_no_decision_and_draws_nothing(name):
+    """Where the root allows no action the planner raises NoDecision instead of playing an action the
+    problem did not allow, and the search leaves the random stream and lambda as they were."""
+    planner = _dead_end_planner(name)
+    planner.lam = 2.5
+    seed_numba(4)
+    with pytest.raises(NoDecision, match="allows no action"):
+        planner.decide(np.full((10, 1), float(DEAD_END)))
+    after = _next_random()
+    seed_numba(4)
+    assert after == _next_random()
+    assert planner.lam == 2.5
+
+
+@pytest.mark.parametrize("name", ["pomcp", "cc-pomcp"])
+def test_a_dead_end_below_the_root_ends_the_simulation_there(name):
+    """One step from the dead end, going on reaches it inside the tree: the simulations stop there (no
+    action -1 is stepped or counted) and the root still decides, between its two legal actions."""
+    planner = _dead_end_planner(name)
+    seed_numba(4)
+    d = planner.decide(np.full((10, 1), float(DEAD_END - 1)))
+    assert d.action in (0, 1) and d.root_n.sum() == 200 and d.root_n.min() > 0
+    np.testing.assert_allclose(d.root_qr[0], 1.0)   # one step of reward 1, then nothing
+
+
+def test_a_search_without_simulations_is_no_decision():
+    """The planner refuses 0 simulations (a whole number >= 1); called directly, the search says that no
+    simulation reached a legal action instead of returning one it never tried."""
+    planner = _dead_end_planner("pomcp")
+    settings = planner.settings._replace(simulations=0)
+    status, action, *_ = planner._search(planner._model, np.zeros((1, 1)), settings, 0.0, 1.0, planner._root)
+    assert (status, action) == (NOT_SIMULATED, -1)
+
+
+@njit
+def _next_random():
+    return np.random.random()

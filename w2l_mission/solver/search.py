@@ -69,7 +69,7 @@ def ucb_select(n_h, n_ha, q_r, q_c, legal_mask, lam, kappa, sqrt_log, inv_sqrt):
     Unvisited legal actions come first (the lowest-numbered one), so a division by N(ha) = 0 never happens.
     Ties go to the lowest action number, which keeps the search deterministic given its random stream.
     `kappa` is the exploration on the scale of Q_R - lam*Q_C (the search passes kappa + lam*kappa_lambda);
-    `sqrt_log`, `inv_sqrt` are `ucb_tables`, long enough for N(h).
+    `sqrt_log`, `inv_sqrt` are `ucb_tables`, long enough for N(h). -1 where no action is legal.
     """
     n_actions = n_ha.shape[0]
     for a in range(n_actions):
@@ -532,40 +532,81 @@ def steps_cap(depth):
     return 2 * int(depth) + 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _borrow_tree(tree):
+    """`tree` with `borrowed` views of its arrays (`_simulate` says why)."""
+    return Tree(borrowed(tree.node_n), borrowed(tree.node_legal), borrowed(tree.n_ha), borrowed(tree.q_r),
+                borrowed(tree.q_c), borrowed(tree.edge_head), borrowed(tree.edge_child), borrowed(tree.edge_next),
+                borrowed(tree.child_key), borrowed(tree.child_obs), borrowed(tree.child_node), tree.child_shift,
+                borrowed(tree.s_rr), borrowed(tree.s_rc), borrowed(tree.s_cc))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _borrow_walk(walk):
+    return Walk(borrowed(walk.node), borrowed(walk.action), borrowed(walk.r), borrowed(walk.c), borrowed(walk.g),
+                borrowed(walk.state), borrowed(walk.no_se))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _find_child(tree, key, obs):
+    """(child, slot) of (key = node * actions + action, observation) in the walk's table: child -1 and the
+    free slot the probe ended on where there is none yet."""
+    child_key, child_obs = tree.child_key, tree.child_obs
+    table_mask = child_key.shape[0] - 1
+    slot = _child_slot(key, obs, tree.child_shift)
+    while child_key[slot] >= 0:
+        if child_key[slot] == key and child_obs[slot] == obs:
+            return tree.child_node[slot], slot
+        slot = (slot + 1) & table_mask
+    return -1, slot
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _backup(tree, walk, length, g_r, g_c):
+    """Back the simulation's return and cost up its `length` steps from the leaf's (g_r, g_c), and add them, as
+    they are at the root, to the root's sums of squares and products."""
+    node_n, n_ha, q_r, q_c = tree.node_n, tree.n_ha, tree.q_r, tree.q_c
+    for i in range(length - 1, -1, -1):
+        g_r = walk.r[i] + walk.g[i] * g_r
+        g_c = walk.c[i] + walk.g[i] * g_c
+        nd = walk.node[i]
+        a = walk.action[i]
+        node_n[nd] += 1
+        n_ha[nd, a] += 1
+        q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]
+        q_c[nd, a] += (g_c - q_c[nd, a]) / n_ha[nd, a]
+    a = walk.action[0]
+    tree.s_rr[a] += g_r * g_r
+    tree.s_rc[a] += g_r * g_c
+    tree.s_cc[a] += g_c * g_c
+
+
 @njit(cache=True, nogil=True)
 def _simulate(model, particles, settings, tree, walk, update_lam, lam, c_hat):
     """`search`'s simulations on its preallocated `tree` (node 0, the root, set up); returns (lambda, nodes).
 
-    One function, walk, expansion and backup together, for speed: the walk binds its arrays at every step --
-    the problem's step and default policy take the state and the parameter arrays, the inlined UCB choice
-    takes rows of the tree and the bonus tables -- and numba counts a reference at each binding: an atomic
-    increment and decrement, which made a quarter of a decision (perf on benchmarks/bench_planner.py's
-    ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk uses `borrowed` views, which
-    have no count, bound once here from the records: the caller holds every array for the length of the call.
+    The walk binds its arrays at every step -- the problem's step and default policy take the state and the
+    parameter arrays, the inlined UCB choice takes rows of the tree and the bonus tables -- and numba counts a
+    reference at each binding: an atomic increment and decrement, which made a quarter of a decision (perf on
+    benchmarks/bench_planner.py's ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk
+    uses `borrowed` views, which have no count, bound once here from the records: the caller holds every
+    array for the length of the call. The walk's loop stays in one piece (over 60 lines) for speed: its
+    helpers are inlined, and what is left of it is the step, its record and the expansion.
     """
     step, rollout, legal = model.step, model.rollout, model.legal
     mi, mf, particles = borrowed(model.mi), borrowed(model.mf), borrowed(particles)
     sqrt_log, inv_sqrt = borrowed(settings.sqrt_log), borrowed(settings.inv_sqrt)
-    horizon_mask, simulations, depth, gamma = settings.horizon_mask, settings.simulations, settings.depth, settings.gamma
-    kappa, kappa_lambda, lam_max, alpha, schedule = (settings.kappa, settings.kappa_lambda, settings.lam_max,
-                                                     settings.alpha, settings.schedule)
-    node_n, node_legal, n_ha = borrowed(tree.node_n), borrowed(tree.node_legal), borrowed(tree.n_ha)
-    q_r, q_c = borrowed(tree.q_r), borrowed(tree.q_c)
-    edge_head, edge_child, edge_next = borrowed(tree.edge_head), borrowed(tree.edge_child), borrowed(tree.edge_next)
-    child_key, child_obs, child_node = borrowed(tree.child_key), borrowed(tree.child_obs), borrowed(tree.child_node)
-    shift = tree.child_shift
-    table_mask = child_key.shape[0] - 1
-    path_node, path_action, path_r, path_c, path_g = (borrowed(walk.node), borrowed(walk.action), borrowed(walk.r),
-                                                      borrowed(walk.c), borrowed(walk.g))
-    s_rr, s_rc, s_cc = borrowed(tree.s_rr), borrowed(tree.s_rc), borrowed(tree.s_cc)
-    no_se, state = borrowed(walk.no_se), borrowed(walk.state)
+    horizon_mask, depth, gamma = settings.horizon_mask, settings.depth, settings.gamma
+    tree, walk = _borrow_tree(tree), _borrow_walk(walk)
+    node_n, node_legal, n_ha, q_r, q_c = tree.node_n, tree.node_legal, tree.n_ha, tree.q_r, tree.q_c
+    path_node, path_action, path_r, path_c, path_g, state = walk.node, walk.action, walk.r, walk.c, walk.g, walk.state
     n_particles, state_dim = particles.shape
     max_len = path_node.shape[0]
     n_actions = n_ha.shape[1]
     n_nodes = 1
     n_edges = 0
     n_updates = 0
-    for _ in range(simulations):
+    for _ in range(settings.simulations):
         k = np.random.randint(n_particles)
         for i in range(state_dim):
             state[i] = particles[k, i]
@@ -574,10 +615,12 @@ def _simulate(model, particles, settings, tree, walk, update_lam, lam, c_hat):
         horizon = 0
         leaf_r = 0.0
         leaf_c = 0.0
-        explore = kappa + lam * kappa_lambda
+        explore = settings.kappa + lam * settings.kappa_lambda
         while length < max_len:
             a = ucb_select(node_n[node], n_ha[node], q_r[node], q_c[node], node_legal[node], lam, explore,
                            sqrt_log, inv_sqrt)
+            if a < 0:
+                break   # a state below the root where the problem allows nothing ends there, as a terminal one
             r, c, obs, terminal = step(state, a, mi, mf)
             advances = (horizon_mask >> a) & 1
             horizon += advances
@@ -595,49 +638,65 @@ def _simulate(model, particles, settings, tree, walk, update_lam, lam, c_hat):
                 leaf_r, leaf_c = rollout(state, depth - horizon, gamma, mi, mf)
                 break
             key = node * n_actions + a
-            slot = _child_slot(key, obs, shift)
-            child = -1
-            while child_key[slot] >= 0:
-                if child_key[slot] == key and child_obs[slot] == obs:
-                    child = child_node[slot]
-                    break
-                slot = (slot + 1) & table_mask
+            child, slot = _find_child(tree, key, obs)
             if child < 0:
                 # Expand one node per simulation, then estimate its value by the model's default policy.
                 child = n_nodes
                 n_nodes += 1
                 node_legal[child] = legal(state, mi, mf)
-                child_key[slot] = key   # the free slot the probe ended on
-                child_obs[slot] = obs
-                child_node[slot] = child
-                edge_child[n_edges] = child
-                edge_next[n_edges] = edge_head[node, a]
-                edge_head[node, a] = n_edges
+                tree.child_key[slot] = key
+                tree.child_obs[slot] = obs
+                tree.child_node[slot] = child
+                tree.edge_child[n_edges] = child
+                tree.edge_next[n_edges] = tree.edge_head[node, a]
+                tree.edge_head[node, a] = n_edges
                 n_edges += 1
                 leaf_r, leaf_c = rollout(state, depth - horizon, gamma, mi, mf)
                 break
             node = child
-        g_r = leaf_r
-        g_c = leaf_c
-        for i in range(length - 1, -1, -1):
-            g_r = path_r[i] + path_g[i] * g_r
-            g_c = path_c[i] + path_g[i] * g_c
-            nd = path_node[i]
-            a = path_action[i]
-            node_n[nd] += 1
-            n_ha[nd, a] += 1
-            q_r[nd, a] += (g_r - q_r[nd, a]) / n_ha[nd, a]
-            q_c[nd, a] += (g_c - q_c[nd, a]) / n_ha[nd, a]
-        a = path_action[0]
-        s_rr[a] += g_r * g_r
-        s_rc[a] += g_r * g_c
-        s_cc[a] += g_c * g_c
+        _backup(tree, walk, length, leaf_r, leaf_c)
         if update_lam:
-            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], lam, c_hat, 0.0, no_se, no_se, 0.0)
+            lo, hi, p = root_mixture(n_ha[0], q_r[0], q_c[0], node_legal[0], lam, c_hat, 0.0, walk.no_se,
+                                     walk.no_se, 0.0)
             a_tilde = draw_from_mixture(lo, hi, p)
             n_updates += 1
-            lam = update_lambda(lam, q_c[0, a_tilde], c_hat, alpha, lam_max, schedule, n_updates)
+            lam = update_lambda(lam, q_c[0, a_tilde], c_hat, settings.alpha, settings.lam_max, settings.schedule,
+                                n_updates)
     return lam, n_nodes
+
+
+@njit(cache=True, nogil=True)
+def _root_policy(tree, n_nodes, settings, update_lam, lam, c_hat, root):
+    """The root's policy after the simulations, (action, a_lo, a_hi, p_lo), and into `root` the values and
+    standard errors it was computed from; `lam` is the search's. Some legal root action has been visited."""
+    n_actions, n_ha, root_legal, simulations = settings.n_actions, tree.n_ha, tree.node_legal[0], settings.simulations
+    constrained = settings.constrained
+    # the multiplier the root's policy is computed for, and the width of the bracket that holds it
+    policy_lam, lam_width = lam, 0.0
+    schedule, lam_max = settings.schedule, settings.lam_max
+    resolution = (settings.alpha if schedule == LAMBDA_HARMONIC else 1.0) * lam_max / (simulations + 1.0)
+    if update_lam and settings.tolerance == TOLERANCE_STDERR and 0.0 < resolution < np.inf:
+        policy_lam, lam_width = bracket_multiplier(tree, n_nodes, settings, lam, resolution, c_hat, root.q_r,
+                                                   root.q_c)
+    else:
+        root_values_at(tree, n_nodes, settings, lam, root.q_r, root.q_c)
+    cost_err = np.zeros(n_actions, np.float64)
+    if settings.tolerance == TOLERANCE_UCB:
+        ucb_widths(n_ha[0], root.se, cost_err)
+    else:
+        root_std_errs(n_ha[0], tree.q_r[0], tree.q_c[0], tree.s_rr, tree.s_rc, tree.s_cc, policy_lam, root.se,
+                      cost_err)
+
+    if constrained:
+        lo, hi, p = root_mixture(n_ha[0], root.q_r, root.q_c, root_legal, policy_lam, c_hat, settings.nu, root.se,
+                                 cost_err, lam_width)
+        action = draw_from_mixture(lo, hi, p)
+        return action, lo, hi, p
+    best, best_value = -1, -np.inf
+    for a in range(n_actions):
+        if (root_legal >> a) & 1 and n_ha[0, a] > 0 and root.q_r[a] > best_value:
+            best, best_value = a, root.q_r[a]
+    return best, best, best, 1.0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -690,29 +749,5 @@ def search(model, particles, settings, lam, c_hat, root):
     if not _visited(n_ha[0], root_legal):
         return NOT_SIMULATED, -1, -1, -1, 1.0, lam, n_nodes
 
-    # the multiplier the root's policy is computed for, and the width of the bracket that holds it
-    policy_lam, lam_width = use_lam, 0.0
-    schedule, lam_max = settings.schedule, settings.lam_max
-    resolution = (settings.alpha if schedule == LAMBDA_HARMONIC else 1.0) * lam_max / (simulations + 1.0)
-    if update_lam and settings.tolerance == TOLERANCE_STDERR and 0.0 < resolution < np.inf:
-        policy_lam, lam_width = bracket_multiplier(tree, n_nodes, settings, use_lam, resolution, c_hat, root.q_r,
-                                                   root.q_c)
-    else:
-        root_values_at(tree, n_nodes, settings, use_lam, root.q_r, root.q_c)
-    cost_err = np.zeros(n_actions, np.float64)
-    if settings.tolerance == TOLERANCE_UCB:
-        ucb_widths(n_ha[0], root.se, cost_err)
-    else:
-        root_std_errs(n_ha[0], tree.q_r[0], tree.q_c[0], tree.s_rr, tree.s_rc, tree.s_cc, policy_lam, root.se,
-                      cost_err)
-
-    if constrained:
-        lo, hi, p = root_mixture(n_ha[0], root.q_r, root.q_c, root_legal, policy_lam, c_hat, settings.nu, root.se,
-                                 cost_err, lam_width)
-        action = draw_from_mixture(lo, hi, p)
-        return DECIDED, action, lo, hi, p, use_lam, n_nodes
-    best, best_value = -1, -np.inf
-    for a in range(n_actions):
-        if (root_legal >> a) & 1 and n_ha[0, a] > 0 and root.q_r[a] > best_value:
-            best, best_value = a, root.q_r[a]
-    return DECIDED, best, best, best, 1.0, lam, n_nodes
+    action, lo, hi, p = _root_policy(tree, n_nodes, settings, update_lam, use_lam, c_hat, root)
+    return DECIDED, action, lo, hi, p, use_lam if constrained else lam, n_nodes
