@@ -1,8 +1,10 @@
 """Planner objects over the compiled search: parameter checks, lambda and budget carried between real steps.
 
-A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem, params)` is POMCP or CC-POMCP depending on `params.name`, and
-`decide(root_particles)` plans one real step, `observe(decision, cost)` updates the budget after it (CC-POMCP
-only, docs/DESIGN.md §3). Every parameter is checked here, in Python, before anything reaches compiled code.
+A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem,
+params)` is POMCP or CC-POMCP depending on `params.name`, and `decide(root_particles)` plans one real step
+(or raises `NoDecision` where the search could choose no action), `observe(decision, cost)` updates the budget
+after it (CC-POMCP only, docs/DESIGN.md §3). Every parameter is checked here, in Python, and packed once into
+the search's settings record (`search.pack_settings`) before anything reaches compiled code.
 """
 
 from __future__ import annotations

@@ -2,6 +2,10 @@
 
 The search knows nothing about the AUV: a problem plugs in through `w2l_mission.solver.interface`.
 
+The compiled search takes records, not long lists of values (`search` six arguments): the problem's functions
+and arrays (`GenerativeModel`), the settings (`PackedSettings`, packed once per planner), the tree (`Tree`) and
+the root's outputs (`RootValues`), all named tuples, which numba reads field by field at no cost and caches.
+
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
 always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
 of a linked list of its children, one per observation (a move has a single child, observation -1; a localize
@@ -9,7 +13,8 @@ one per observed cell), which the root values walk; the walk down the tree finds
 observation) in an open-addressing table (`child_table_size`). States are not stored in the nodes: every
 simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
 steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
-while lambda is carried over by the caller.
+while lambda is carried over by the caller. Where no action can be chosen (the problem allows none at the
+root), the search says so by its status instead of returning an action.
 
 The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
 root values, the bracket of the multiplier they are computed for) are separate compiled functions so that
