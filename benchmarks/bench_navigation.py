@@ -21,7 +21,6 @@ import statistics
 import sys
 import time
 import tomllib
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -72,10 +71,11 @@ def compare_decision_times(scenarios: dict, repeat: int) -> None:
     """Median decision time over the nominal run of each scenario, `repeat` runs each, interleaved; the ratio
     of the second to the first."""
     params = paper_params("cc-pomcp")
-    print(f"   at {params.simulations} simulations, {params.particles} particles, median over the nominal run; "
+    print(f"   at {params.search.simulations} simulations, {params.belief.particles} particles, median over the "
+          "nominal run; "
           f"{repeat} run(s) each, interleaved")
     for scenario in scenarios.values():   # compile and warm the caches
-        make_plan(scenario, seed=0, runs=10, params=replace(params, simulations=50), keep_particles=False)
+        make_plan(scenario, seed=0, runs=10, params=params.with_changes(simulations=50), keep_particles=False)
     medians = {name: [] for name in scenarios}
     for r in range(repeat):
         for name, scenario in scenarios.items():

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import fields, replace
 
 from _common import cpu_name  # benchmarks/ is on sys.path when run as a script
 
-from w2l_mission.params import PlannerParams
+from w2l_mission.params import FIELD_TYPES
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, find_optimum
 from w2l_mission.plan.pipeline import RISK_STREAM, derived_seed, online_summary
 from w2l_mission.problems.auv import build_auv_model
@@ -31,14 +30,15 @@ from w2l_mission.solver.planner import check_planner_params
 def one_mission(name: str, runs: int, seed: int, overrides: dict) -> dict:
     scenario = load_scenario(resolve_mission(name)) if name.endswith(".toml") else builtin_scenario(name)
     _config, params = scenario_params(scenario, "cc-pomcp")
-    params = check_planner_params(replace(params, **overrides))
+    params = check_planner_params(params.with_changes(**overrides))
     auv = build_auv_model(scenario, params)
     max_steps = default_max_steps(auv.n_points, scenario.model)
-    optimum = find_optimum(scenario, auv, auv.n_points, float(params.c_hat), runs=1000, max_runs=DEFAULT_MAX_RUNS,
+    optimum = find_optimum(scenario, auv, auv.n_points, float(params.search.c_hat), runs=1000,
+                           max_runs=DEFAULT_MAX_RUNS,
                            seed=derived_seed(seed, RISK_STREAM), max_steps=max_steps)
     t0 = time.perf_counter()
     online = online_summary(auv, "cc-pomcp", params, runs=runs, seed=seed, max_steps=max_steps)
-    return {"mission": scenario.name, "c_hat": float(params.c_hat), "optimum": optimum, "online": online,
+    return {"mission": scenario.name, "c_hat": float(params.search.c_hat), "optimum": optimum, "online": online,
             "online_s": time.perf_counter() - t0}
 
 
@@ -50,7 +50,7 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="CC-POMCP parameters to change (PlannerParams fields), e.g. r_fail=0.0")
     args = parser.parse_args()
-    types = {f.name: f.type for f in fields(PlannerParams)}
+    types = FIELD_TYPES
     overrides = {}
     for item in args.set:
         key, _, value = item.partition("=")

@@ -37,7 +37,7 @@ def _time_optimum(name: str, repeat: int) -> None:
     steps = default_max_steps(n, scenario.model)
     seed = derived_seed(0, RISK_STREAM)
     kwargs = dict(runs=1000, max_runs=DEFAULT_MAX_RUNS, seed=seed, max_steps=steps)
-    optimum = find_optimum(scenario, auv, n, params.c_hat, **kwargs)   # warm-up: loads the compiled code
+    optimum = find_optimum(scenario, auv, n, params.search.c_hat, **kwargs)   # warm-up: loads the compiled code
     rows = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -45,7 +45,7 @@ def _time_optimum(name: str, repeat: int) -> None:
         t1 = time.perf_counter()
         optimal_schedules(legs)
         t2 = time.perf_counter()
-        optimum = find_optimum(scenario, auv, n, params.c_hat, **kwargs)
+        optimum = find_optimum(scenario, auv, n, params.search.c_hat, **kwargs)
         t3 = time.perf_counter()
         rows.append((t1 - t0, t2 - t1, t3 - t2))
     print(f"optimal fixed schedule, {name} ({auv.kind}, {n} decision points, {len(legs.candidates)} fix candidates); "

@@ -98,7 +98,7 @@ def main() -> int:
         t = np.array(times) * 1000
         median = float(np.median(t))
         print(f"{name:<15} {len(t):>9} {median:>10.2f} {median / floor:>7.1f} {np.percentile(t, 10):>8.2f} "
-              f"{np.percentile(t, 90):>8.2f} {t.max():>8.2f} {params.simulations / (median / 1000):>10,.0f} "
+              f"{np.percentile(t, 90):>8.2f} {t.max():>8.2f} {params.search.simulations / (median / 1000):>10,.0f} "
               f"{statistics.median(run_walls):>7.2f}  {''.join(outcomes)} (g=goal f=failed t=timeout)")
     print("parameters: each configuration's (docs/DESIGN.md §3); decision time = root particles + search + "
           "policy, as in a run")

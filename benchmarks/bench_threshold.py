@@ -23,7 +23,6 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,10 +43,9 @@ def _scenario(env):
 
 
 def _coerce(name, text):
-    from w2l_mission.params import PlannerParams
+    from w2l_mission.params import FIELD_TYPES
 
-    kind = {f.name: f.type for f in fields(PlannerParams)}[name]
-    kind = kind if isinstance(kind, str) else kind.__name__
+    kind = FIELD_TYPES[name]
     if kind == "int":
         return int(text)
     if kind == "str":
@@ -82,7 +80,7 @@ def parse_config(spec: str):
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
         changes[key.strip()] = _coerce(key.strip(), value.strip())
-    return label, planner, replace(params, **changes)
+    return label, planner, params.with_changes(**changes)
 
 
 def _one(job):

@@ -36,7 +36,7 @@ def test_a_larger_coastline_uncertainty_raises_the_risk_and_the_fixes(tmp_path):
         n = auv.n_points
         steps = default_max_steps(n, scenario.model)
         never = estimate_risk(auv, n, policy="never", schedule=[], runs=2000, seed=1, max_steps=steps).p_fail
-        optimum = find_optimum(scenario, auv, n, cc.c_hat, runs=1000, max_runs=16_000, seed=1, leg_runs=1000,
+        optimum = find_optimum(scenario, auv, n, cc.search.c_hat, runs=1000, max_runs=16_000, seed=1, leg_runs=1000,
                                max_steps=steps)
         outcome[metres] = (never, optimum.fixes, int(np.count_nonzero(scenario.hazard == LAND)))
     (p0, k0, land0), (p1, k1, land1) = outcome[0.0], outcome[40.0]

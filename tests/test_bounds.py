@@ -48,7 +48,7 @@ def test_absurd_mission_values_are_refused_with_units(changes, fragments):
 def test_pomcp_keeps_an_infinite_budget():
     mission = mission_from_dict(real(planner={"pomcp": {"c_hat": float("inf")}}), source=Path("m.toml"),
                                 folder=Path("/tmp"))
-    assert mission.planners["pomcp"].c_hat == float("inf")
+    assert mission.planners["pomcp"].search.c_hat == float("inf")
 
 
 def test_an_empty_land_list_is_refused():

@@ -9,7 +9,6 @@ spent on the last leg). With a failure budget c_hat = 0.1 every optimum is a mix
 """
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -33,8 +32,8 @@ SAFE, RUSH = 0, 1
 # simulations, a depth beyond the three legs). Only kappa is the problem's: it is given on the rewards'
 # scale, and a reference's is the spread of a run's return (the POMCP rule of thumb R_hi - R_lo, Silver &
 # Veness 2010): -10 to +32 on the stochastic reference, 3 to 20 on the deterministic ones.
-PARAMS = replace(default_params("cc-pomcp"), c_hat=C_HAT, kappa=40.0)
-DETERMINISTIC_PARAMS = replace(PARAMS, kappa=20.0)
+PARAMS = default_params("cc-pomcp").with_changes(c_hat=C_HAT, kappa=40.0)
+DETERMINISTIC_PARAMS = PARAMS.with_changes(kappa=20.0)
 # Return SD of the optimal policy is about 10.6 (1.4 V*) on the stochastic reference: 8000 runs give a standard
 # error of 1.5 % of V*, three times inside the 5 % tolerance. On the deterministic ones it is 5.1 (1.1 V*,
 # EARLY) and 3.3 (0.8 V*, LATE): 4000 runs give 1.7 % and 1.3 %.
@@ -288,7 +287,7 @@ def test_the_searchs_lambda_settles_at_a_one_leg_multiplier():
 
     one_leg = deterministic_cmdp((6.0,))
     planner = OnlinePlanner(reference_problem(one_leg), DETERMINISTIC_PARAMS)
-    last_step = planner.lam_max / (DETERMINISTIC_PARAMS.simulations + 1)
+    last_step = planner.lam_max / (DETERMINISTIC_PARAMS.search.simulations + 1)
     seed_numba(5)
     for _ in range(3):
         planner.lam = 0.0

@@ -57,9 +57,9 @@ def test_defaults_are_the_products_planner_and_the_papers_pomcp():
 def test_planner_overrides_common_then_own():
     data = real(planner={"particles": 500, "cc-pomcp": {"gamma": 0.95, "c_hat": 0.05}, "pomcp": {"c_hat": float("inf")}})
     mission = mission_from_dict(data, folder=Path("/tmp"))
-    assert mission.planners["pomcp"].particles == 500 and mission.planners["m1"].particles == 500
-    assert mission.planners["cc-pomcp"].gamma == 0.95 and mission.planners["cc-pomcp"].c_hat == 0.05
-    assert mission.planners["pomcp"].gamma == paper_params("pomcp").gamma
+    assert mission.planners["pomcp"].belief.particles == 500 and mission.planners["m1"].belief.particles == 500
+    assert mission.planners["cc-pomcp"].search.gamma == 0.95 and mission.planners["cc-pomcp"].search.c_hat == 0.05
+    assert mission.planners["pomcp"].search.gamma == paper_params("pomcp").search.gamma
 
 
 def test_vehicle_and_model_sections():
@@ -146,8 +146,8 @@ def test_planner_switches_take_toml_booleans():
     data = real(planner={"cc-pomcp": {"expected_cost_budget": True, "fix_outside_no_surface": False,
                                       "filter_spread_in_model": False}})
     params = mission_from_dict(data, folder=Path("/tmp")).planners["cc-pomcp"]
-    assert params.expected_cost_budget == 1 and params.fix_outside_no_surface == 0
-    assert params.filter_spread_in_model == 0
+    assert params.search.expected_cost_budget == 1 and params.rewards.fix_outside_no_surface == 0
+    assert params.rewards.filter_spread_in_model == 0
     fails(real(planner={"expected_cost_budget": 2}), "planner.expected_cost_budget", "true or false", "got 2")
     fails(real(planner={"fix_outside_no_surface": "yes"}), "planner.fix_outside_no_surface", "got 'yes'")
     fails(real(planner={"filter_spread_in_model": 1.5}), "planner.filter_spread_in_model", "got 1.5")

@@ -54,14 +54,13 @@ def test_the_report_says_which_schedule_it_exported_and_why(tmp_path):
 def test_the_report_gives_the_online_policy_on_the_vehicle_from_seeded_runs():
     """What CC-POMCP would do with the planner on board: seeded online runs, the same for the same seed
     (threads or not), their failures and fixes with 95 % intervals."""
-    from dataclasses import replace
 
     from w2l_mission.sim.configs import scenario_params
     from w2l_mission.sim.run import default_max_steps, run_model
 
     scenario = load_scenario(MISSIONS / "stt.toml")
     _config, params = scenario_params(scenario, "cc-pomcp")
-    params = replace(params, simulations=200, particles=200)
+    params = params.with_changes(simulations=200, particles=200)
     first = make_plan(scenario, seed=5, runs=300, params=params, keep_particles=False, online_runs=4)
     again = make_plan(scenario, seed=5, runs=300, params=params, keep_particles=False, online_runs=4)
     assert first.online == again.online and first.online.runs == 4

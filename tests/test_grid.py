@@ -142,7 +142,7 @@ def test_geotiff_class_names_where_gis_tools_show_them(tmp_path):
     import xml.etree.ElementTree as ET
 
     from w2l_mission.geo.grid import CLASS_NAMES
-    from w2l_mission.geo.rasterize import CLASS_COLOURS
+    from w2l_mission.constants import CLASS_COLOURS
 
     path = write_geotiff(builtin_scenario("training").grid, tmp_path / "grid.tif")
     assert (tmp_path / "grid.tif.aux.xml").is_file() and (tmp_path / "grid.qml").is_file()

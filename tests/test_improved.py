@@ -1,7 +1,6 @@
 """The product's CC-POMCP against the paper's configuration (docs/THRESHOLD.md): the parameters that tell them
 apart, the no-fix-in-a-lane rule, the belief's expected immediate cost C(b, a), and the budget charged with it."""
 
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -40,13 +39,14 @@ def state_at(true_cell, dr_cell, fixed=0):
 # --- parameters ----------------------------------------------------------------------------------------
 def test_defaults_are_the_whole_mission_bound_and_the_paper_is_its_own_configuration():
     assert PlannerParams() == PLUS
-    assert PLUS.fix_outside_no_surface == 1 and PLUS.expected_cost_budget == 1 and PLUS.gamma == 1.0
-    assert (PLUS.horizon, PLUS.lambda_step, PLUS.filter_spread_in_model) == ("moves", "harmonic", 1)
+    assert PLUS.rewards.fix_outside_no_surface == 1 and PLUS.search.expected_cost_budget == 1
+    assert PLUS.search.gamma == 1.0 and (PLUS.search.horizon, PLUS.search.lambda_step) == ("moves", "harmonic")
+    assert PLUS.rewards.filter_spread_in_model == 1
     for planner in ("cc-pomcp", "pomcp"):
         p = paper_params(planner)
-        assert p.fix_outside_no_surface == 0 and p.expected_cost_budget == 0 and p.horizon == "steps"
-        assert p.filter_spread_in_model == 0
-    assert paper_params("cc-pomcp") == replace(PLUS, **PAPER_CC_POMCP_OVERRIDES)
+        assert p.rewards.fix_outside_no_surface == 0 and p.search.expected_cost_budget == 0
+        assert p.search.horizon == "steps" and p.rewards.filter_spread_in_model == 0
+    assert paper_params("cc-pomcp") == PLUS.with_changes(**PAPER_CC_POMCP_OVERRIDES)
     assert lane_corridor().mf[MF_FIX_OUTSIDE_NS] == 0.0
     assert lane_corridor(PLUS).mf[MF_FIX_OUTSIDE_NS] == 1.0
 
@@ -54,19 +54,19 @@ def test_defaults_are_the_whole_mission_bound_and_the_paper_is_its_own_configura
 def test_both_configurations_are_valid_and_share_the_threshold():
     assert check_planner_params(PLUS) is PLUS
     assert check_planner_params(PAPER) is PAPER
-    assert PLUS.c_hat == PAPER.c_hat == 0.10
+    assert PLUS.search.c_hat == PAPER.search.c_hat == 0.10
 
 
 @pytest.mark.parametrize("name", ["fix_outside_no_surface", "expected_cost_budget"])
 @pytest.mark.parametrize("value", [2, -1, 0.5, "1", None])
 def test_switches_must_be_0_or_1(name, value):
     with pytest.raises(W2LError, match=name):
-        check_planner_params(replace(PAPER, **{name: value}))
+        check_planner_params(PAPER.with_changes(**{name: value}))
 
 
 @pytest.mark.parametrize("value", [0, 1, True, False])
 def test_switches_accept_0_1_and_bools(value):
-    check_planner_params(replace(PAPER, fix_outside_no_surface=value, expected_cost_budget=value))
+    check_planner_params(PAPER.with_changes(fix_outside_no_surface=value, expected_cost_budget=value))
 
 
 def test_mission_file_rules_cover_the_new_fields():
@@ -79,8 +79,8 @@ def test_mission_file_rules_cover_the_new_fields():
                 "planner": {"fix_outside_no_surface": spelling, "expected_cost_budget": spelling,
                             "horizon": "steps", "lambda_step": "constant"}}
         params = mission_from_dict(data, folder=Path(__file__).resolve().parent.parent / "missions").planners["cc-pomcp"]
-        assert (params.fix_outside_no_surface, params.expected_cost_budget) == (0, 0)
-        assert (params.horizon, params.lambda_step) == ("steps", "constant")
+        assert (params.rewards.fix_outside_no_surface, params.search.expected_cost_budget) == (0, 0)
+        assert (params.search.horizon, params.search.lambda_step) == ("steps", "constant")
 
 
 # --- the no-fix-in-a-lane rule -------------------------------------------------------------------------
@@ -108,8 +108,8 @@ def test_rule_never_leaves_no_action():
 
 
 def test_planner_with_the_rule_never_plans_a_fix_in_a_lane():
-    m = lane_corridor(replace(PLUS, simulations=200), model=ModelParams())
-    planner = OnlinePlanner(m.problem(), replace(PLUS, simulations=200))
+    m = lane_corridor(PLUS.with_changes(simulations=200), model=ModelParams())
+    planner = OnlinePlanner(m.problem(), PLUS.with_changes(simulations=200))
     roots = np.tile(state_at((0, 3), (0, 3)), (50, 1))
     roots[:25, 1] = 2  # half the belief lags one cell behind, outside the lane
     seed_numba(0)
@@ -144,7 +144,7 @@ def _decision(action, a_lo, a_hi, p_lo, qc):
 
 def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
     problem = lane_corridor(PLUS).problem()
-    planner = OnlinePlanner(problem, replace(PLUS, simulations=10))
+    planner = OnlinePlanner(problem, PLUS.with_changes(simulations=10))
     planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)   # the vehicle paid 0
     assert planner.c_hat == pytest.approx((0.10 - 0.03) / 0.97)
     before = planner.c_hat
@@ -158,8 +158,8 @@ def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
 
 
 def test_paper_budget_ignores_the_expected_cost():
-    m = lane_corridor(replace(PAPER, simulations=50), model=ModelParams())
-    planner = OnlinePlanner(m.problem(), replace(PAPER, simulations=50))
+    m = lane_corridor(PAPER.with_changes(simulations=50), model=ModelParams())
+    planner = OnlinePlanner(m.problem(), PAPER.with_changes(simulations=50))
     planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)
     assert planner.c_hat == pytest.approx(0.10 / 0.9)
 
@@ -167,23 +167,23 @@ def test_paper_budget_ignores_the_expected_cost():
 # --- whole runs ----------------------------------------------------------------------------------------
 def test_paper_budget_divides_by_gamma_and_the_products_spends_the_expected_cost(lanes_grid):
     classes, path, direction = lanes_grid
-    base = replace(PAPER, simulations=300, particles=300)
+    base = PAPER.with_changes(simulations=300, particles=300)
     a = run_once(classes, path, direction, planner="cc-pomcp", params=base, seed=3)
     # the paper's budget update: a deterministic, cost-free step divides by gamma
     checked = 0
     for t in range(1, a.steps):
         if a.p_lo[t - 1] in (0.0, 1.0):
-            assert a.c_hat[t] == pytest.approx(a.c_hat[t - 1] / base.gamma)
+            assert a.c_hat[t] == pytest.approx(a.c_hat[t - 1] / base.search.gamma)
             checked += 1
     assert checked > 10
     switched = run_once(classes, path, direction, planner="cc-pomcp",
-                        params=replace(base, expected_cost_budget=1), seed=3)
+                        params=base.with_changes(expected_cost_budget=1), seed=3)
     assert switched.c_hat != a.c_hat
 
 
 def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lanes_grid):
     classes, path, direction = lanes_grid
-    params = replace(PLUS, simulations=300, particles=300)
+    params = PLUS.with_changes(simulations=300, particles=300)
     for seed in range(3):
         rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=seed)
         # (a fix just outside a lane may still find the vehicle inside it: the rule is about what it knows)

@@ -91,7 +91,7 @@ def test_a_budget_outside_0_1_is_refused_naming_the_table(tmp_path, where, value
 
 def test_pomcp_keeps_its_infinite_budget(tmp_path):
     mission = load_mission(small_mission(tmp_path, tail="\n[planner.pomcp]\nc_hat = inf\n"))
-    assert mission.planners["pomcp"].c_hat == float("inf")
+    assert mission.planners["pomcp"].search.c_hat == float("inf")
 
 
 @pytest.mark.parametrize("planner", ["cc-pomcp", "optimal"])

@@ -2,7 +2,6 @@
 move availability, localize, rewards and costs, and the particle belief."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -53,7 +52,7 @@ def test_move_outcomes_one_two_none():
         s = state_at((0, 3))
         r, c, obs, terminal, cause = step(m, s, MOVE, u)
         assert (s[1], s[3]) == (expected_col, 4)  # the dead-reckoned cell always advances one cell
-        assert (r, c, obs, terminal, cause) == (P.r_move, 0.0, -1, False, CAUSE_NONE)
+        assert (r, c, obs, terminal, cause) == (P.rewards.r_move, 0.0, -1, False, CAUSE_NONE)
 
 
 def test_motion_noise_is_94_3_3():
@@ -80,7 +79,7 @@ def test_overshoot_cannot_jump_over_land():
     r, c, _obs, terminal, cause = step(m, s, MOVE, U_TWO)
     assert terminal and cause == CAUSE_GROUNDING and s[4] == FAILED
     assert (s[0], s[1]) == (0, 2)  # stopped on the land cell it struck
-    assert r == P.r_move + P.r_fail and c == 1.0
+    assert r == P.rewards.r_move + P.rewards.r_fail and c == 1.0
 
 
 def test_overshoot_second_cell_checked():
@@ -110,7 +109,7 @@ def test_goal_reached_in_passing_on_the_first_cell_of_an_overshoot():
     s = state_at((0, 2))
     r, c, _obs, terminal, cause = step(m, s, MOVE, U_TWO)
     assert terminal and s[4] == GOAL and (s[0], s[1]) == (0, 3)
-    assert r == P.r_move + P.r_goal and c == 0.0 and cause == CAUSE_NONE
+    assert r == P.rewards.r_move + P.rewards.r_goal and c == 0.0 and cause == CAUSE_NONE
 
 
 def test_move_unavailable_when_dead_reckoning_says_goal_but_vehicle_is_short():
@@ -119,7 +118,7 @@ def test_move_unavailable_when_dead_reckoning_says_goal_but_vehicle_is_short():
     assert auv_legal(s, m.mi, m.mf) == 1 << LOCALIZE
     r, c, obs, terminal, cause = step(m, s, LOCALIZE)
     assert not terminal and obs == 0 * 6 + 3 and (s[2], s[3]) == (0, 3)  # the fix resets dead reckoning
-    assert r == P.r_localize and c == 0.0
+    assert r == P.rewards.r_localize and c == 0.0
     # after the exact fix a second fix is pointless: only move is offered
     assert auv_legal(s, m.mi, m.mf) == 1 << MOVE
     step(m, s, MOVE)
@@ -132,7 +131,7 @@ def test_a_second_exact_fix_is_not_offered_under_either_horizon():
         m = model_on(*corridor(6), params=params)
         s = state_at((0, 2))
         step(m, s, LOCALIZE)
-        assert auv_legal(s, m.mi, m.mf) == 1 << MOVE, params.horizon
+        assert auv_legal(s, m.mi, m.mf) == 1 << MOVE, params.search.horizon
 
 
 def test_repeated_fix_stays_available_with_gps_noise():
@@ -149,7 +148,7 @@ def test_localize_in_a_no_surface_zone_fails():
     assert step(m, s, MOVE)[3] is False  # a lane may be crossed underwater
     r, c, _obs, terminal, cause = step(m, s, LOCALIZE)
     assert terminal and cause == CAUSE_NO_SURFACE and s[4] == FAILED
-    assert r == P.r_localize + P.r_fail and c == 1.0
+    assert r == P.rewards.r_localize + P.rewards.r_fail and c == 1.0
 
 
 def test_rollout_moves_to_the_goal_and_discounts():
@@ -238,7 +237,7 @@ def test_the_search_model_spreads_the_position_as_the_filter_does_with_the_same_
     # the paper's planners, and the product's with the switch off, plan on the plain model
     assert model_on(classes, direction, goal=(3, 11), model=model).problem().step is auv_step
     off = model_on(classes, direction, goal=(3, 11), model=model,
-                   params=replace(default_params("cc-pomcp"), filter_spread_in_model=0))
+                   params=default_params("cc-pomcp").with_changes(filter_spread_in_model=0))
     assert off.problem().step is auv_step
     n = 20000
     ends = {}

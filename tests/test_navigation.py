@@ -115,7 +115,7 @@ def test_a_cross_current_towards_land_raises_the_risk_and_the_fixes():
     risk = {name: never_surface(scenario, runs=1000).p_fail for name, scenario in scenarios.items()}
     assert risk["calm"] < 0.1 < risk["onshore"] < risk["strong onshore"], risk
     assert risk["offshore"] > risk["calm"] + 0.1, risk   # towards the other shore: the same danger
-    params = replace(CC, simulations=1000, particles=500)
+    params = CC.with_changes(simulations=1000, particles=500)
     fixes = {name: len(make_plan(scenarios[name], seed=1, runs=100, params=params, keep_particles=False).schedule)
              for name in ("calm", "strong onshore")}
     assert fixes["strong onshore"] > fixes["calm"], fixes

@@ -196,7 +196,6 @@ def test_the_optimal_planner_writes_its_schedule_and_report(tmp_path, capsys):
 def test_no_schedule_within_the_budget_is_one_clear_error(corner):
     scenario, _auv = corner
     params = paper_params("cc-pomcp")
-    from dataclasses import replace
 
     with pytest.raises(W2LError, match="optimal: no fixed schedule .* certifies within the budget c_hat = 0.001"):
-        make_plan(scenario, planner="optimal", runs=500, params=replace(params, c_hat=0.001), max_runs=4000)
+        make_plan(scenario, planner="optimal", runs=500, params=params.with_changes(c_hat=0.001), max_runs=4000)

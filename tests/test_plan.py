@@ -122,14 +122,14 @@ def test_review_holds_one_particle_frame_per_step(planned):
 
 
 def test_nominal_run_keeps_the_vehicle_where_it_believes_it_is(stt):
-    params = replace(paper_params("cc-pomcp"), simulations=200, particles=200)
+    params = paper_params("cc-pomcp").with_changes(simulations=200, particles=200)
     record = run_scenario(stt, "cc-pomcp", seed=1, params=params, nominal=True)
     assert record.outcome == "goal"
     assert np.array_equal(record.true_cells, record.dr_cells)
 
 
 def test_same_seed_same_plan(stt):
-    params = replace(paper_params("cc-pomcp"), simulations=200, particles=200)
+    params = paper_params("cc-pomcp").with_changes(simulations=200, particles=200)
     a = make_plan(stt, seed=5, runs=200, params=params, keep_particles=False)
     b = make_plan(stt, seed=5, runs=200, params=params, keep_particles=False)
     assert a.schedule == b.schedule
@@ -214,7 +214,7 @@ def test_surfacing_points_are_at_depth_zero_and_transit_points_at_transit_depth(
 
 def test_a_nominal_run_that_never_arrives_is_not_exported(stt):
     limited = replace(stt, model=replace(stt.model, max_steps=5))
-    params = replace(paper_params("cc-pomcp"), simulations=50, particles=50)
+    params = paper_params("cc-pomcp").with_changes(simulations=50, particles=50)
     with pytest.raises(W2LError, match="did not bring the vehicle to the goal.*timeout after 5 steps"):
         make_plan(limited, seed=1, runs=10, params=params, keep_particles=False)
 

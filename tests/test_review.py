@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from w2l_mission.geo.rasterize import CLASS_COLOURS
+from w2l_mission.constants import CLASS_COLOURS
 import pytest
 from affine import Affine
 from pyproj import Transformer

@@ -3,7 +3,6 @@ grid, and parameter checking (in Python, before compiled code) through the API a
 
 import json
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ FAST = {"simulations": 300, "particles": 300}
 
 
 def fast(planner, **changes):
-    return replace(paper_params(planner), **{**FAST, **changes})
+    return paper_params(planner).with_changes(**{**FAST, **changes})
 
 
 def test_record_is_complete_and_consistent(lanes_grid):
@@ -119,7 +118,7 @@ def test_cc_pomcp_localizes_where_the_belief_spreads_near_land():
 def test_bad_params_raise_one_line_errors(lanes_grid, changes, message):
     classes, path, direction = lanes_grid
     with pytest.raises(W2LError, match=message) as info:
-        run_once(classes, path, direction, planner="cc-pomcp", params=replace(PlannerParams(), **changes))
+        run_once(classes, path, direction, planner="cc-pomcp", params=PlannerParams().with_changes(**changes))
     assert "\n" not in str(info.value)
 
 
@@ -178,11 +177,12 @@ def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="m2", params=fast("m2"), seed=0, max_steps=3)
     assert (rec.outcome, rec.steps, rec.failure_cause) == ("timeout", 3, None)
-    # An unreachable budget (0) drives lambda up to its bound; a large Slater margin tau makes that small.
-    params = fast("cc-pomcp", alpha=5.0, c_hat=0.0, tau=1e4)
+    # A budget the run cannot meet (1e-9; 0 itself is refused) drives lambda up to its bound; a large Slater
+    # margin tau makes that small.
+    params = fast("cc-pomcp", alpha=5.0, c_hat=1e-9, tau=1e4)
     rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=0, max_steps=15)
     bound = lambda_max(params, -103.0, 100.0)
-    discounted = (1 - params.gamma ** params.depth) / (1 - params.gamma)
-    assert bound == pytest.approx(203.0 * (discounted + 2 * params.depth + 1) / 1e4)
+    discounted = (1 - params.search.gamma ** params.search.depth) / (1 - params.search.gamma)
+    assert bound == pytest.approx(203.0 * (discounted + 2 * params.search.depth + 1) / 1e4)
     assert all(0.0 <= lam <= bound for lam in rec.lam)
     assert max(rec.lam) == pytest.approx(bound)

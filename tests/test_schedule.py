@@ -1,7 +1,6 @@
 """The Monte-Carlo risk of a fixed schedule against an exact computation on a tiny grid."""
 
 from collections import defaultdict
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -137,7 +136,7 @@ def test_a_run_flying_a_fixed_schedule_fails_as_the_schedules_simulator_says():
     auv = build_model(grid.classes, direction, path[-1], ModelParams(), params, path=path)
     schedule = [2, 6]
     runs = 600
-    params = replace(params, particles=50)   # the belief is carried but not asked here
+    params = params.with_changes(particles=50)   # the belief is carried but not asked here
     records = [run_model(auv, planner="schedule", params=params, seed=s, max_steps=60,
                          policy=SchedulePolicy(schedule)) for s in range(runs)]
     failed = sum(r.outcome == "failed" for r in records)

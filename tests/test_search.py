@@ -300,10 +300,10 @@ def test_lambda_max_formula():
     p = paper_params("cc-pomcp")  # tau = 0 -> c_hat; depth 8, gamma 0.9
     discounted = (1 - 0.9 ** 8) / (1 - 0.9)
     assert lambda_max(p, -103.0, 100.0) == pytest.approx(203.0 * (discounted + 17) / 0.1)
-    assert lambda_max(replace(p, tau=0.5), -103.0, 100.0) == pytest.approx(203.0 * (discounted + 17) / 0.5)
+    assert lambda_max(p.with_changes(tau=0.5), -103.0, 100.0) == pytest.approx(203.0 * (discounted + 17) / 0.5)
     # finite for gamma = 1: the horizon bounds the return
-    assert lambda_max(replace(p, gamma=1.0), -1.0, 1.0) == pytest.approx(2.0 * (8 + 17) / 0.1)
-    assert lambda_max(replace(p, c_hat=math.inf), -1.0, 1.0) == 0.0
+    assert lambda_max(p.with_changes(gamma=1.0), -1.0, 1.0) == pytest.approx(2.0 * (8 + 17) / 0.1)
+    assert lambda_max(p.with_changes(c_hat=math.inf), -1.0, 1.0) == 0.0
 
 
 def test_budget_update_deterministic_and_mixed():
@@ -320,7 +320,7 @@ def test_budget_update_deterministic_and_mixed():
 
 def test_planner_budget_update_uses_the_played_actions_probability_and_the_other_actions_cost():
     problem = _small_model().problem()
-    planner = OnlinePlanner(problem, replace(paper_params("cc-pomcp"), simulations=10))
+    planner = OnlinePlanner(problem, paper_params("cc-pomcp").with_changes(simulations=10))
     q_c = np.array([0.3, 0.02])
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
                  root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2))
@@ -345,9 +345,11 @@ def _roots(cell=(2, 5), n=200):
 
 
 def test_lambda_stays_within_bounds_and_saturates_when_the_budget_is_infeasible():
-    params = replace(paper_params("cc-pomcp"), simulations=300, c_hat=0.0, tau=0.0, alpha=1.0)
+    params = paper_params("cc-pomcp").with_changes(simulations=300, alpha=1.0)
     problem = _small_model(params).problem()
     planner = OnlinePlanner(problem, params)
+    # a budget of 0 is refused as a parameter (no schedule can promise it), but the running budget reaches 0
+    planner.c_hat = 0.0
     planner.lam_max = 2.0  # a small bound to reach quickly
     seed_numba(11)
     # Start next to land with a spread belief: every action has a positive failure cost > c_hat = 0.
@@ -367,8 +369,9 @@ def test_lambda_stays_within_bounds_and_saturates_when_the_budget_is_infeasible(
 
 def test_cc_pomcp_with_an_unlimited_budget_is_pomcp():
     """lambda stays 0, the root policy never mixes (so no extra random draws) and, with nu = 0, it plays the
-    same argmax as POMCP: the two searches must agree exactly, statistic for statistic."""
-    base = replace(paper_params("cc-pomcp"), simulations=400, c_hat=1e9, nu=0.0)
+    same argmax as POMCP: the two searches must agree exactly, statistic for statistic. A budget of 1 is
+    unlimited: no cost return (a probability of failure) exceeds it."""
+    base = paper_params("cc-pomcp").with_changes(simulations=400, c_hat=1.0, nu=0.0)
     problem = _small_model(base).problem()
     roots = _roots()
     roots[::3, 1] = 6
@@ -386,7 +389,7 @@ def test_cc_pomcp_with_an_unlimited_budget_is_pomcp():
 
 
 def test_same_seed_same_search():
-    params = replace(paper_params("cc-pomcp"), simulations=300)
+    params = paper_params("cc-pomcp").with_changes(simulations=300)
     problem = _small_model(params).problem()
     results = []
     for _ in range(2):
@@ -401,7 +404,7 @@ def test_search_never_plays_an_illegal_action():
     # The dead-reckoned cell is the goal: move is unavailable, whatever the tree would like.
     model = _small_model()
     problem = model.problem()
-    planner = OnlinePlanner(problem, replace(paper_params("pomcp"), simulations=100))
+    planner = OnlinePlanner(problem, paper_params("pomcp").with_changes(simulations=100))
     roots = np.tile(np.array([2, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
     assert roots.shape[1] == STATE_DIM
     d = planner.decide(roots)
@@ -427,8 +430,8 @@ def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name, 
     """The vehicle is one cell ahead of where it believes: whatever it does, its third move grounds it, so
     every simulation's discounted cost is gamma^2 -- fixes in between change neither the discount nor the
     horizon, and a depth of exactly 3 moves must still see that move (tree and rollout together)."""
-    params = replace(paper_params("cc-pomcp"), name=name, horizon="moves", gamma=0.8, depth=3, simulations=400,
-                     c_hat=1e9 if name == "pomcp" else 0.1, root_values=root_values)
+    params = paper_params("cc-pomcp").with_changes(name=name, horizon="moves", gamma=0.8, depth=3, simulations=400,
+                                                   c_hat=math.inf if name == "pomcp" else 0.1, root_values=root_values)
     model = _wall_corridor(params)
     planner = OnlinePlanner(model.problem(), params)
     state = initial_state((0, 0))
@@ -439,7 +442,7 @@ def test_cost_is_discounted_per_move_and_fixes_do_not_shorten_the_horizon(name, 
     np.testing.assert_allclose(d.root_qc, 0.8 ** 2)
     # the paper's horizon in steps: the fixes the tree tries end the window before the grounding move, and
     # both actions look far safer than they are
-    paper = replace(params, horizon="steps")
+    paper = params.with_changes(horizon="steps")
     planner = OnlinePlanner(_wall_corridor(paper).problem(), paper)
     seed_numba(7)
     d = planner.decide(np.tile(state, (20, 1)))
@@ -480,7 +483,7 @@ def test_greedy_root_values_replace_the_subtrees_exploration_by_its_best_action_
 def test_lambda_is_not_updated_where_the_root_has_no_choice():
     # dead-reckoned at the goal: move is unavailable, localize is the only action; a budget the only action
     # meets with room to spare must not move lambda (nor would one it exceeds: the constraint cannot act)
-    params = replace(default_params("cc-pomcp"), simulations=200, c_hat=0.5, lambda_init=3.0)
+    params = default_params("cc-pomcp").with_changes(simulations=200, c_hat=0.5, lambda_init=3.0)
     model = _small_model(params)
     planner = OnlinePlanner(model.problem(), params)
     roots = np.tile(np.array([3, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
@@ -499,14 +502,14 @@ def test_lambda_is_carried_from_one_real_step_to_the_next():
     """The planner hands each search the lambda the last one ended with (docs/DESIGN.md §3), through
     `observe`: where the next root has a single legal action the search leaves lambda alone, so it comes back
     exactly as the last search left it, not as `lambda_init`."""
-    params = replace(default_params("cc-pomcp"), simulations=300, c_hat=0.001)
+    params = default_params("cc-pomcp").with_changes(simulations=300, c_hat=0.001)
     model = _small_model(params)
     planner = OnlinePlanner(model.problem(), params)
     roots = _roots()
     roots[:100, 0] = 3   # half the belief a cell from land: every move risks a failure, a fix does not
     seed_numba(2)
     first = planner.decide(roots)
-    assert first.lam > params.lambda_init   # the tight budget raised it
+    assert first.lam > params.search.lambda_init   # the tight budget raised it
     planner.observe(first, 0.0, 0.0)
     at_goal = np.tile(np.array([2, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
     second = planner.decide(at_goal)   # dead-reckoned at the goal: only a fix
@@ -517,7 +520,7 @@ def test_the_papers_lambda_accumulates_across_real_steps():
     """The paper's constant step moves lambda by at most alpha = 0.001 a simulation (a cost is at most 1), so a
     search of 300 moves it by at most 0.3: from a lambda of 50 carried in, two real steps end near 50, where
     a search started afresh from lambda_init (0) could not reach."""
-    params = replace(paper_params("cc-pomcp"), simulations=300)
+    params = paper_params("cc-pomcp").with_changes(simulations=300)
     planner = OnlinePlanner(_small_model(params).problem(), params)
     planner.lam = 50.0
     roots = _roots()

@@ -14,12 +14,11 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from w2l_mission.params import paper_params
+from w2l_mission.params import PLANNER_REGISTRY, paper_params
 from w2l_mission.cli import main
 from w2l_mission.errors import W2LError
 from w2l_mission.scenario import builtin_scenario
@@ -157,7 +156,7 @@ def test_replay_with_run_scenario_and_w2l_run_gives_the_same_record(study, capsy
     spec = result.spec
     line = next(x for x in result.lines if x["env"] == "tunnel" and x["config"] == "cc-pomcp" and x["run"] == 2)
     # 1. the API with the recorded seed
-    params = replace(builtin_scenario("tunnel").planners["cc-pomcp"], **SMALL)
+    params = builtin_scenario("tunnel").planners["cc-pomcp"].with_changes(**SMALL)
     record = run_scenario(builtin_scenario("tunnel"), "cc-pomcp", seed=line["seed"], params=params)
     replayed = record_summary(record, env="tunnel", config="cc-pomcp", run=2, wall_s=0.0)
     assert without_timing(replayed) == without_timing(line)
@@ -328,8 +327,8 @@ def test_a_variant_configuration_is_one_registry_entry(monkeypatch, tmp_path, ca
     # c_hat is an option of `w2l run`; kappa is not, so that variant is replayed through the API.
     tight = cfg.PlannerConfig("cc-pomcp-tight", "cc-pomcp", {"c_hat": 0.02}, "CC-POMCP with a 2 % budget")
     wide = cfg.PlannerConfig("cc-pomcp-k50", "cc-pomcp", {"kappa": 50.0}, "CC-POMCP, less exploration")
-    monkeypatch.setitem(cfg._REGISTRY, tight.name, tight)
-    monkeypatch.setitem(cfg._REGISTRY, wide.name, wide)
+    monkeypatch.setitem(PLANNER_REGISTRY, tight.name, tight)
+    monkeypatch.setitem(PLANNER_REGISTRY, wide.name, wide)
     spec = make_spec(["tunnel"], ["cc-pomcp", tight.name, wide.name], runs=2, seed=1, **SMALL)
     result = run_study(spec, tmp_path / "v", jobs=1, progress=False, log=lambda _: None, figures=False)
     manifest = json.loads((tmp_path / "v" / "study.json").read_text())

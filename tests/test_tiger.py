@@ -29,8 +29,8 @@ def test_exact_value_by_hand_for_short_horizons():
 
 
 def _planner(depth, simulations):
-    params = PlannerParams(name="pomcp", simulations=simulations, depth=depth, gamma=GAMMA, kappa=110.0,
-                           c_hat=math.inf, particles=1000)
+    params = PlannerParams.of(name="pomcp", simulations=simulations, depth=depth, gamma=GAMMA, kappa=110.0,
+                              c_hat=math.inf, particles=1000)
     return OnlinePlanner(tiger_problem(), params)
 
 

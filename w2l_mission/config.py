@@ -26,6 +26,7 @@ from typing import Any, Mapping
 from pyproj import CRS
 from pyproj.exceptions import CRSError
 
+from w2l_mission.constants import PROBABILITY_SUM_TOLERANCE
 from w2l_mission.errors import (
     BYTES_PER_PARTICLE,
     BYTES_PER_SIMULATION,
@@ -37,19 +38,26 @@ from w2l_mission.errors import (
 from w2l_mission.geo.s57 import DEFAULT_CLASS_ROLES, ROLES, object_class_codes
 from w2l_mission.params import (
     ERROR_SPECS,
-    HORIZONS,
-    LAMBDA_STEPS,
-    MIXTURE_TOLERANCES,
-    ROOT_VALUES,
+    GROUP_CLASSES,
+    GROUP_RULES,
     NAVIGATION_MODELS,
+    PLANNER_RULES,
     PLANNERS,
     VELOCITY_REFERENCES,
+    BadValue,
     ModelParams,
     NavigationParams,
     PlannerParams,
     VehicleParams,
+    check_integer,
+    check_number,
+    check_planner_fields,
+    check_planner_params,
+    check_value,
     default_params,
 )
+from w2l_mission.params import format_number as _fmt
+from w2l_mission.params import show_value as _show
 
 # Defaults of the mission-level fields (metres unless the name says otherwise).
 DEFAULT_CELL_SIZE_M = 50.0
@@ -87,7 +95,6 @@ DEFAULT_MAX_FAILED_SHARE = 0.05
 DEFAULT_ENCOUNTER_M = 25.0
 DEFAULT_VESSEL_SPEED_M_S = 5.0
 LAYER_TABLE_KEYS = ("path", "layer", "crs", "uncertainty_m")
-PROBABILITY_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -236,30 +243,25 @@ class _Checker:
             raise self.error(field, f"must be a table ([{field}]), got {_show(value)}")
         return value
 
-    def number(self, value: Any, field: str, unit: str = "", *, minimum: float | None = None,
-               maximum: float | None = None, min_open: bool = False, max_open: bool = False,
-               allow_inf: bool = False) -> float:
-        allowed = " ".join(t for t in (_range_text(minimum, maximum, min_open, max_open), unit) if t)
-        allowed_text = f" {allowed}" if allowed else ""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(field, f"must be a number{allowed_text}, got {_show(value)}")
-        value = float(value)
-        if math.isnan(value) or (math.isinf(value) and not allow_inf):
-            raise self.error(field, f"must be a finite number{allowed_text}, got {value}")
-        too_low = minimum is not None and (value <= minimum if min_open else value < minimum)
-        too_high = maximum is not None and (value >= maximum if max_open else value > maximum) \
-            and not (allow_inf and value == math.inf)   # c_hat = inf: POMCP, no constraint
-        if too_low or too_high:
-            raise self.error(field, f"must be{allowed_text}, got {_fmt(value)}")
-        return value
+    def number(self, value: Any, field: str, unit: str = "", **bounds) -> float:
+        """`value` as a float within `bounds` (the keyword arguments of `params.check_number`)."""
+        try:
+            return check_number(value, unit, **bounds)
+        except BadValue as exc:
+            raise self.error(field, str(exc)) from None
 
     def integer(self, value: Any, field: str, *, minimum: int | None = None) -> int:
-        # A count given as 10.0 is refused too: TOML tells integers from floats, and so should the user.
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(field, f"must be a whole number >= {minimum}, got {_show(value)}")
-        if minimum is not None and value < minimum:
-            raise self.error(field, f"must be a whole number >= {minimum}, got {value}")
-        return int(value)
+        try:
+            return check_integer(value, minimum=minimum)
+        except BadValue as exc:
+            raise self.error(field, str(exc)) from None
+
+    def value(self, value: Any, field: str, rule) -> Any:
+        """`value` checked against its rule (`params.check_value`)."""
+        try:
+            return check_value(value, rule)
+        except BadValue as exc:
+            raise self.error(field, str(exc)) from None
 
     def string(self, value: Any, field: str) -> str:
         if not isinstance(value, str) or not value.strip():
@@ -287,25 +289,6 @@ def _printable(check: _Checker, text: str, field: str) -> str:
             raise check.error(field, f"holds a control character ({name}, U+{ord(char):04X}) at position {i + 1}; "
                                      "give printable text")
     return text
-
-
-def _range_text(minimum, maximum, min_open, max_open) -> str:
-    if minimum is not None and maximum is not None:
-        return f"in {'(' if min_open else '['}{_fmt(minimum)}, {_fmt(maximum)}{')' if max_open else ']'}"
-    if minimum is not None:
-        return f"{'>' if min_open else '>='} {_fmt(minimum)}"
-    if maximum is not None:
-        return f"{'<' if max_open else '<='} {_fmt(maximum)}"
-    return ""
-
-
-def _fmt(value: float) -> str:
-    return f"{value:g}"
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 # --- parameter tables -> dataclasses ------------------------------------------------------------------
@@ -360,31 +343,6 @@ MODEL_RULES: dict[str, tuple[str, str, dict]] = {
     "gps_noise_m": ("m", "float", {"minimum": 0}),
     "max_steps": ("steps (0 = automatic)", "int", {"minimum": 0}),
 }
-PLANNER_RULES: dict[str, tuple[str, str, dict]] = {
-    "r_goal": ("(reward)", "float", {}),
-    "r_localize": ("(reward)", "float", {}),
-    "r_fail": ("(reward)", "float", {}),
-    "r_move": ("(reward)", "float", {}),
-    "particles": ("", "int", {"minimum": 1}),
-    "alpha": ("(lambda step size)", "float", {"minimum": 0}),
-    "lambda_step": ("(lambda step schedule)", "choice", {"choices": LAMBDA_STEPS}),
-    "gamma": ("(discount)", "float", {"minimum": 0, "maximum": 1, "min_open": True}),
-    "kappa": ("(exploration constant)", "float", {"minimum": 0}),
-    "depth": ("(horizon)", "int", {"minimum": 1}),
-    "horizon": ("(what depth counts)", "choice", {"choices": HORIZONS}),
-    "simulations": ("(per decision)", "int", {"minimum": 1}),
-    # POMCP's paper value is inf (no constraint); TOML writes it `inf`.
-    "c_hat": ("(probability of failure; inf = none)", "float", {"minimum": 0, "maximum": 1, "allow_inf": True}),
-    "nu": ("(root tolerance)", "float", {"minimum": 0}),
-    "mixture_tolerance": ("(the tolerance's width)", "choice", {"choices": MIXTURE_TOLERANCES}),
-    "root_values": ("(the root's Q values)", "choice", {"choices": ROOT_VALUES}),
-    "tau": ("(Slater margin, 0 = c_hat)", "float", {"minimum": 0}),
-    "lambda_init": ("(Lagrange multiplier)", "float", {"minimum": 0}),
-    "fix_outside_no_surface": ("(true = no planned fix in a no-surface zone, false = paper)", "switch", {}),
-    "expected_cost_budget": ("(true = charge c_hat with the expected cost, false = paper)", "switch", {}),
-    "filter_spread_in_model": ("(true = the search spreads the position as the filter does, false = paper)",
-                               "switch", {}),
-}
 
 
 def _apply(check: _Checker, base, table: Mapping[str, Any], rules: dict, where: str, extra_keys=(),
@@ -395,36 +353,24 @@ def _apply(check: _Checker, base, table: Mapping[str, Any], rules: dict, where: 
     for key, value in table.items():
         if key in extra_keys:
             continue
-        unit, kind, bounds = rules[key]
+        unit, kind, _bounds = rules[key]
         field = f"{where}.{key}"
-        if kind == "int":
-            changes[key] = check.integer(value, field, **bounds)
-        elif kind == "choice":
-            if value not in bounds["choices"]:
-                raise check.error(field, f"must be one of {', '.join(map(repr, bounds['choices']))}, got {_show(value)}")
-            changes[key] = value
-        elif kind == "file":
+        if kind == "file":
             path = (folder or Path.cwd()) / check.string(value, field)
             problem = not_a_regular_file(path)
             if problem:
                 raise check.error(field, f"{display_path(path)} {problem}; give the path of the {unit.strip('()')} "
                                          "relative to the mission file")
             changes[key] = str(path.resolve())
-        elif kind == "switch":
-            # true/false in TOML, 0/1 also taken (the parameters store 0/1 for the compiled code)
-            if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
-                changes[key] = int(value)
-            else:
-                raise check.error(field, f"must be true or false (or 1 / 0) {unit}, got {value!r}")
         else:
-            changes[key] = check.number(value, field, unit, **bounds)
+            changes[key] = check.value(value, field, rules[key])
     return replace(base, **changes)
 
 
 def _model(check: _Checker, table: Mapping[str, Any]) -> ModelParams:
     model = _apply(check, ModelParams(), table, MODEL_RULES, "model")
     total = model.p_move_ok + model.p_overshoot + model.p_undershoot
-    if abs(total - 1.0) > PROBABILITY_TOLERANCE:
+    if abs(total - 1.0) > PROBABILITY_SUM_TOLERANCE:
         raise check.error(
             "model.p_move_ok + p_overshoot + p_undershoot",
             f"the three motion probabilities must sum to 1, got {model.p_move_ok:g} + {model.p_overshoot:g} "
@@ -467,35 +413,28 @@ def _scale_range(check: _Checker, value: Any, field: str, *, minimum: float, max
 
 
 def _planners(check: _Checker, table: Mapping[str, Any]) -> dict[str, PlannerParams]:
-    """`[planner]` overrides for every planner, then `[planner.<name>]` for one."""
+    """`[planner]` overrides for every planner, then `[planner.<name>]` for one; each value checked by its rule
+    in `params`, and reported under the table it came from."""
     check.keys(table, tuple(PLANNER_RULES) + PLANNERS, "planner")
     common = {k: v for k, v in table.items() if k not in PLANNERS}
+    source = display_path(check.source) if check.source else None
     result = {}
     for name in PLANNERS:
-        params = _apply(check, default_params(name), common, PLANNER_RULES, "planner")
-        own = table.get(name, {})
-        own = check.table(own, f"planner.{name}")
-        params = _apply(check, params, own, PLANNER_RULES, f"planner.{name}")
-        if name == "cc-pomcp":
-            _check_budget(check, params.c_hat, "planner.cc-pomcp.c_hat" if "c_hat" in own else "planner.c_hat")
+        own = check.table(table.get(name, {}), f"planner.{name}")
+        check.keys(own, tuple(PLANNER_RULES), f"planner.{name}")
+
+        def field_name(key: str, own=own, name=name) -> str:
+            return f"planner.{name}.{key}" if key in own else f"planner.{key}"
+
+        # [planner] first, on its own, so that a bad shared value is refused even where a planner's own table
+        # replaces it; the budget once both apply.
+        params = check_planner_fields(default_params(name).with_changes(**common), source, field_name)
+        params = check_planner_params(params.with_changes(**own), source, field_name)
         for key, each in (("particles", BYTES_PER_PARTICLE), ("simulations", BYTES_PER_SIMULATION)):
-            where = f"planner.{name}.{key}" if key in own else f"planner.{key}"
-            check_fits_memory(getattr(params, key), each, display_path(check.source) if check.source else None,
-                              where, key)
+            check_fits_memory(params.flat()[key], each, source, field_name(key), key)
         result[name] = params
     return result
 
-
-def _check_budget(check: _Checker, c_hat: float, field: str) -> None:
-    """CC-POMCP's budget (also the optimal planner's), once, before any search: a probability of failure in
-    (0, 1]. 0 asks for a mission that cannot fail, which no schedule is (the search would run for minutes
-    before saying so); inf is POMCP's "no budget", which has no certificate to give."""
-    if 0 < c_hat <= 1:
-        return
-    why = ("0 allows no failure at all, which no schedule can promise" if c_hat == 0 else
-           "inf is POMCP's (no budget), and a plan under cc-pomcp or optimal is certified against its budget")
-    raise check.error(field, f"CC-POMCP's failure budget must be in (0, 1], got {_fmt(c_hat)}: {why}; give e.g. "
-                             "c_hat = 0.05 in [planner.cc-pomcp], or plan with --planner pomcp for no budget")
 
 
 # --- map section ----------------------------------------------------------------------------------------
@@ -842,5 +781,5 @@ def rules_cover_params() -> bool:
     vehicle = {f.name for f in fields(VehicleParams)} == set(VEHICLE_RULES)
     navigation = {f.name for f in fields(NavigationParams)} == set(NAVIGATION_RULES)
     model = {f.name for f in fields(ModelParams)} == set(MODEL_RULES)
-    planner = {f.name for f in fields(PlannerParams)} - {"name"} == set(PLANNER_RULES)
+    planner = all({f.name for f in fields(GROUP_CLASSES[group])} == set(rules) for group, rules in GROUP_RULES.items())
     return vehicle and navigation and model and planner

@@ -139,7 +139,7 @@ def run(args) -> int:
                 write_review(folder / "review.rrd", scenario, result.record, schedule=result.review_schedule,
                              recording_id=f"{scenario.name}/{name}/seed-{seed}",
                              executions=result.executions,
-                             budget=params.c_hat if math.isfinite(params.c_hat) else None)
+                             budget=params.search.c_hat if math.isfinite(params.search.c_hat) else None)
             except RuntimeError as exc:
                 # Rerun reports its own failures (an encoder, a sink) as RuntimeError, not as OSError; a full
                 # disk comes from our writer as an OSError, which the output set reports.
@@ -170,7 +170,7 @@ def run(args) -> int:
         # stderr, like every warning: a script reading the summary on stdout still sees it, and a user piping
         # stdout to a file still gets it on the terminal.
         print(f"warning: plan {scenario.name}: P(failure) {100 * risk.p_fail:.1f} % is above the planner's "
-              f"failure budget of {100 * params.c_hat:g} % (see report.md)", file=sys.stderr)
+              f"failure budget of {100 * params.search.c_hat:g} % (see report.md)", file=sys.stderr)
     for other in result.baselines:
         print(f"  vs {other.policy:<14} P(failure) {100 * other.risk.p_fail:5.1f} %, "
               f"{other.risk.surfacings_mean - other.risk.arrival_fixes_mean:5.2f} planned fixes + "

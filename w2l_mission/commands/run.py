@@ -10,11 +10,9 @@ from __future__ import annotations
 import json
 import math
 import sys
-from dataclasses import replace
-
 from w2l_mission.commands._options import add_mission_argument, whole_number
 from w2l_mission.errors import input_error
-from w2l_mission.params import ONLINE_PLANNERS
+from w2l_mission.params import ONLINE_PLANNERS, check_planner_params, minimum_of, planner_entry
 from w2l_mission.sim.configs import CONFIGS
 
 
@@ -35,28 +33,30 @@ def register(subparsers, help_text: str) -> None:
     parser.set_defaults(handler=handle)
 
 
+# The options of this command that set a planner parameter, by field: a bad value is reported under its option.
+PARAMETER_OPTIONS = {"simulations": "--simulations", "particles": "--particles", "depth": "--depth",
+                     "c_hat": "--c-hat"}
+
+
 def overridden_params(scenario, args):
     """The base planner and its parameters: the mission's, the configuration's, then the command-line
-    overrides, checked."""
+    overrides, checked by the parameters' own rules (`params.check_planner_params`)."""
     from w2l_mission.sim.configs import scenario_params
-    from w2l_mission.sim.run import resolve_params
 
     config, params = scenario_params(scenario, args.planner)
     changes = {}
-    for name, minimum in (("simulations", 1), ("particles", 1), ("depth", 1)):
-        value = whole_number(getattr(args, name), "--" + name.replace("_", "-"), minimum)
+    for name in ("simulations", "particles", "depth"):
+        value = whole_number(getattr(args, name), PARAMETER_OPTIONS[name], minimum_of(name))
         if value is not None:
             changes[name] = value
     if args.c_hat is not None:
         try:
-            c_hat = float(args.c_hat)
+            changes["c_hat"] = float(args.c_hat)
         except ValueError:
             raise input_error("--c-hat", None, f"expected a number, got {args.c_hat!r}") from None
-        if math.isnan(c_hat) or c_hat < 0 or (math.isfinite(c_hat) and c_hat > 1):
-            raise input_error("--c-hat", None, f"must be in [0, 1] (a probability of failure; inf = none), got {args.c_hat}")
-        changes["c_hat"] = c_hat
     if changes:
-        params = resolve_params(config.planner, replace(params, **changes), source="command line")
+        params = check_planner_params(params.with_changes(**changes),
+                                      field_name=lambda key: PARAMETER_OPTIONS.get(key, key))
     return config.planner, params
 
 
@@ -68,15 +68,16 @@ def summary(record, params, label: str | None = None) -> list[str]:
     if len(surfaced):
         cells = ", ".join(f"({r},{c})" for r, c in surfaced[:12].tolist())
         lines.append(f"surfaced at {cells}" + (" ..." if len(surfaced) > 12 else ""))
-    budget = f" (budget {100 * params.c_hat:g} %)" if math.isfinite(params.c_hat) and record.planner == "cc-pomcp" else ""
+    budget = f" (budget {100 * params.search.c_hat:g} %)" if (math.isfinite(params.search.c_hat)
+                                                          and planner_entry(record.planner).constrained) else ""
     lines.append(f"cumulative collision percentage {record.cumulative_collision_pct:.1f} %{budget}; "
                  f"return {record.total_return:g}")
     if record.planner in ONLINE_PLANNERS and record.planning_time_s:
         times = sorted(record.planning_time_s)
         median = times[len(times) // 2]
         lines.append(f"planning {1000 * median:.2f} ms per decision (median), {1000 * times[-1]:.2f} ms max; "
-                     f"{params.simulations} simulations, {params.particles} particles, horizon "
-                     f"{record.search_depth} {params.horizon}")
+                     f"{params.search.simulations} simulations, {params.belief.particles} particles, horizon "
+                     f"{record.search_depth} {params.search.horizon}")
     if record.deprived_steps:
         lines.append(f"note: every particle failed at step(s) {record.deprived_steps[:10]}; the belief was reset "
                      "to the dead-reckoned cell")

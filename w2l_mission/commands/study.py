@@ -18,6 +18,7 @@ import sys
 
 from w2l_mission.commands._options import whole_number
 from w2l_mission.errors import input_error
+from w2l_mission.params import minimum_of
 from w2l_mission.sim.configs import STUDY_CONFIGS
 
 
@@ -69,8 +70,8 @@ def handle(args) -> int:
     if args.resume and args.force:
         raise input_error("--resume", None, "--resume continues a study, --force starts it over: give one")
     given = {"envs": _names(args.envs), "configs": _names(args.planners), "runs": whole_number(args.runs, "--runs", 1),
-             "seed": whole_number(args.seed, "--seed", 0), "simulations": whole_number(args.simulations, "--simulations", 1),
-             "particles": whole_number(args.particles, "--particles", 1)}
+             "seed": whole_number(args.seed, "--seed", 0), "simulations": whole_number(args.simulations, "--simulations", minimum_of("simulations")),
+             "particles": whole_number(args.particles, "--particles", minimum_of("particles"))}
     jobs = whole_number(args.jobs, "--jobs", 1)
     try:
         timeout = float(args.dask_timeout)

@@ -23,7 +23,7 @@ from matplotlib.ticker import FixedLocator, FuncFormatter  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
 from w2l_mission.geo.grid import CLASS_NAMES, HAZARD_NAMES, LAND, NO_SURFACE, WATER, GridMap  # noqa: E402
-from w2l_mission.geo.rasterize import CLASS_COLOURS  # noqa: E402
+from w2l_mission.constants import CLASS_COLOURS  # noqa: E402
 from w2l_mission.outputs import atomic_path  # noqa: E402
 
 PATH_COLOUR = "#1b2f5e"

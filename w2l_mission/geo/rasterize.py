@@ -19,6 +19,7 @@ from affine import Affine
 from pyproj import CRS, Transformer
 
 from w2l_mission.config import display_path
+from w2l_mission.constants import CLASS_COLOURS
 from w2l_mission.errors import MEMORY_SHARE, available_memory_bytes, format_bytes, input_error, memory_limit_text
 from w2l_mission.geo.grid import CLASS_NAMES, LAND, NO_SURFACE, WATER, GridMap
 from w2l_mission.outputs import atomic_path, write_text_atomic
@@ -36,11 +37,6 @@ BYTES_PER_CELL = NUMPY_BYTES_PER_CELL + PYTHON_BYTES_PER_CELL
 MIN_CELLS_ACROSS = 3
 MAX_SPAN_DEG = 10.0
 
-CLASS_COLOURS = {
-    WATER: (166, 206, 227),        # light blue
-    LAND: (205, 170, 125),         # tan
-    NO_SURFACE: (250, 128, 114),   # salmon, as the paper draws shipping lanes
-}
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,7 @@ def mission_time_s(scenario, auv, optimum: Optimum) -> float:
 
 def choose_route(scenario, params, *, count: int | None = None, clearance_m: float | None = None, runs: int,
                  max_runs: int, seed: int, leg_runs: int = 2000) -> RouteChoice:
-    """The candidate with the least mission time at the budget `params.c_hat`; ties: the shorter.
+    """The candidate with the least mission time at the budget `params.search.c_hat`; ties: the shorter.
 
     `count` defaults to the mission's `route_candidates`, `clearance_m` (the first candidate's) to its
     `clearance_m` (1 and 0 without a mission file). A user's route (map.path) and the paper's cell model (its
@@ -142,7 +142,7 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
     searched = metric and not user_route
     if not searched:
         clearances = clearances[:1]
-    c_hat = float(params.c_hat)
+    c_hat = float(params.search.c_hat)
     candidates: list[RouteCandidate] = []
     seen: set[bytes] = set()
     for clearance in clearances:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit, types
 
+from w2l_mission.constants import FAILURE_THRESHOLD
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk
 from w2l_mission.problems.auv import nearest_cells
@@ -441,7 +442,7 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
     The leg passes stop where a leg's risk reaches `LEG_SATURATION` times the budget (`leg_risks`): every k
     whose DP estimate is under that is the unbounded DP's; a curve row at or over it has `dp_exact` false and
     its DP estimate is a lower bound (the Monte-Carlo column is, as always, the schedule's own risk)."""
-    budget = c_hat if math.isfinite(c_hat) else 0.10   # the reference of a planner without a budget
+    budget = c_hat if math.isfinite(c_hat) else FAILURE_THRESHOLD   # the reference of a planner without a budget
     saturation = min(1.0, LEG_SATURATION * budget)
     legs = leg_risks(scenario, auv, n_points, runs=leg_runs, seed=seed, max_steps=max_steps, saturation=saturation)
     dp = optimal_schedules(legs)

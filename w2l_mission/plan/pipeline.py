@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.errors import W2LError, check_whole
 from w2l_mission.geo.grid import NO_SURFACE
-from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS
+from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS, planner_entry
 from w2l_mission.plan.candidates import RouteChoice, choose_route
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, WITHIN, Certified, Optimum, certify, estimated_success
 from w2l_mission.plan.schedule import (
@@ -159,7 +159,7 @@ def belief_prediction(auv, schedule, params, *, runs: int, seed: int, max_steps:
     records = seeded_runs(auv, params, stream_seed=derived_seed(seed, PREDICTION_STREAM), runs=runs,
                           max_steps=max_steps, planner="schedule", policy=lambda: SchedulePolicy(schedule))
     p, half = mean_ci95([r.predicted_risk for r in records])
-    particles = int(params.particles)
+    particles = int(params.belief.particles)
     lo, hi = clopper_pearson(int(round(p * particles)), particles)
     return {"p_fail": p, "p_fail_ci95": [max(0.0, min(lo, p - half)), min(1.0, max(hi, p + half))],
             "particles": particles, "runs": int(runs), "steps": float(np.mean([r.steps for r in records]))}
@@ -199,7 +199,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
         raise W2LError(f"--max-runs: must be at least --runs ({runs}), got {max_runs}")
     label = planner
     timings = {}
-    if planner == OPTIMAL:
+    if planner_entry(planner).optimal:
         # The optimal planner runs no search; the budget is the mission's CC-POMCP c_hat.
         _config, default_params = scenario_params(scenario, "cc-pomcp")
         planner = OPTIMAL
@@ -209,7 +209,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
         planner = config.planner
         params = default_params if params is None else resolve_params(planner, params)
     risk_seed = derived_seed(seed, RISK_STREAM)
-    c_hat = float(params.c_hat)
+    c_hat = float(params.search.c_hat)
     if progress:
         progress("optimal schedule", 0, 1)
     # the route first: the candidates are compared by mission time at their optimum, the chosen one's is the
@@ -223,7 +223,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     n_points = auv.n_points
     max_steps = default_max_steps(n_points, scenario.model)
     record = predicted = None
-    if planner != OPTIMAL:
+    if not planner_entry(planner).optimal:
         t0 = time.perf_counter()
         record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
                            keep_particles=keep_particles, name=scenario.name, max_steps=max_steps, nominal=True,
@@ -244,7 +244,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
             raise W2LError(f"{label} scheduled a surfacing inside a no-surface zone (decision point {in_zone[0]}); "
                            "refusing to export it. Give the planner more simulations or particles")
 
-    if planner == OPTIMAL:
+    if planner_entry(planner).optimal:
         if optimum.schedule is None:
             raise W2LError(f"optimal: no fixed schedule of the route's decision points certifies within the budget "
                            f"c_hat = {c_hat:g} (tried {', '.join(str(t['fixes']) for t in optimum.tried)} fixes); "

@@ -63,11 +63,11 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
                  "decision_points": result.auv.n_points,
                  "mission_waypoints": len(plan.waypoints)},
         "planner": {"name": result.label, "base_planner": result.planner, "seed": result.seed,
-                    "params": asdict(result.params), "nominal_run": nominal},
+                    "params": result.params.flat(), "nominal_run": nominal},
         "schedule": {"decision_points": result.schedule, "surface_points": surface_points},
         "risk": result.chosen.to_json(),
         "predicted": _predicted_json(result),
-        "budget": {"c_hat": result.params.c_hat, "within": within_budget(result)},
+        "budget": {"c_hat": result.params.search.c_hat, "within": within_budget(result)},
         "certification": result.certified.to_json() if result.certified else None,
         "optimum": result.optimum.to_json() if result.optimum else None,
         "route": result.route_choice.to_json() if result.route_choice else None,
@@ -131,7 +131,7 @@ def _predicted_json(result: PlanResult) -> dict | None:
 def within_budget(result: PlanResult) -> bool | None:
     """Whether the schedule is certified within the planner's budget c_hat: the upper end of its 95 %
     Clopper-Pearson interval at or under it (None for planners without one)."""
-    c_hat = float(result.params.c_hat)
+    c_hat = float(result.params.search.c_hat)
     if not math.isfinite(c_hat):
         return None
     return result.chosen.risk.p_fail_ci95[1] <= c_hat
@@ -418,7 +418,7 @@ def save_tradeoff_png(result: PlanResult, destination: Path, dpi: int = 120) -> 
                         label="optimal schedule for k fixes (Monte-Carlo, 95 %)")
             ax.plot(k, [100 * row["p_fail_dp"] if row.get("dp_exact", True) else math.nan for row in curve], "x--",
                     color="#888888", label="DP estimate")
-        c_hat = float(result.params.c_hat)
+        c_hat = float(result.params.search.c_hat)
         if math.isfinite(c_hat):
             ax.axhline(100 * c_hat, color="#b22222", lw=1, label=f"budget {100 * c_hat:g} %")
         risk = result.chosen.risk

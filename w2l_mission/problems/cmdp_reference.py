@@ -301,14 +301,12 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
     """`replanning_value`'s `carry` done by the solver itself: `OnlinePlanner.observe` on a `Decision` that
     holds the exact root values, after a leg that did not fail (cost 0; with `expected_cost_budget` the
     planner charges the leg's expected cost c_t instead)."""
-    from dataclasses import replace
-
     from w2l_mission.solver.planner import Decision, OnlinePlanner
 
     problem = reference_problem(cmdp)
 
     def carry(budget, action, a_lo, a_hi, p_lo, q_c, c_t):
-        planner = OnlinePlanner(problem, replace(params, c_hat=float(budget)), source="cmdp-reference")
+        planner = OnlinePlanner(problem, params.with_changes(c_hat=float(budget)), source="cmdp-reference")
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
                             np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n))

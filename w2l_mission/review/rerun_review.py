@@ -49,10 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
+from w2l_mission.constants import CLASS_COLOURS, THRESHOLD_PCT
 from w2l_mission.errors import W2LError, input_error
 from w2l_mission.geo.grid import CLASS_NAMES, GridMap
-from w2l_mission.geo.rasterize import CLASS_COLOURS
-from w2l_mission.sim.metrics import THRESHOLD_PCT
 from w2l_mission.outputs import write_bytes_atomic
 
 TIMELINE = "step"
@@ -62,15 +61,15 @@ VIEWER_URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")  # the viewer colours its log lines
 RRD_MAGIC = b"RRF"  # every .rrd starts with RRF and a format digit ("RRF2" in 0.41)
 
-TRUE_COLOR = (20, 20, 20)
-DR_COLOR = (30, 120, 255)
-PARTICLE_COLOR = (255, 140, 0, 110)  # translucent, so stacked particles on one cell darken it
-SURFACE_COLOR = (0, 170, 80)
-SCHEDULE_COLOR = (120, 0, 200)
-START_COLOR = (0, 150, 0)
-GOAL_COLOR = (200, 0, 0)
-FAILED_TRACK_COLOR = (220, 30, 30)    # a simulated execution that failed
-ARRIVED_TRACK_COLOR = (40, 170, 90)   # one that arrived
+TRUE_COLOUR = (20, 20, 20)
+DR_COLOUR = (30, 120, 255)
+PARTICLE_COLOUR = (255, 140, 0, 110)  # translucent, so stacked particles on one cell darken it
+SURFACE_COLOUR = (0, 170, 80)
+SCHEDULE_COLOUR = (120, 0, 200)
+START_COLOUR = (0, 150, 0)
+GOAL_COLOUR = (200, 0, 0)
+FAILED_TRACK_COLOUR = (220, 30, 30)    # a simulated execution that failed
+ARRIVED_TRACK_COLOUR = (40, 170, 90)   # one that arrived
 
 
 
@@ -269,24 +268,24 @@ def _log_static(rec, grid: GridMap, wpath: np.ndarray, schedule_idx, geographic:
     rec.log("map/grid", rr.SegmentationImage(grid.classes.astype(np.uint8), draw_order=-10.0), static=True)
     rec.log("map/path", rr.LineStrips2D([cell_centres(wpath)], colors=[(80, 80, 80)], radii=[0.08]),
             static=True)
-    rec.log("map/start", rr.Points2D(cell_centres(wpath[:1]), colors=[START_COLOR], radii=[0.45],
+    rec.log("map/start", rr.Points2D(cell_centres(wpath[:1]), colors=[START_COLOUR], radii=[0.45],
                                      labels=["start"]), static=True)
-    rec.log("map/goal", rr.Points2D(cell_centres(wpath[-1:]), colors=[GOAL_COLOR], radii=[0.45],
+    rec.log("map/goal", rr.Points2D(cell_centres(wpath[-1:]), colors=[GOAL_COLOUR], radii=[0.45],
                                     labels=["goal"]), static=True)
     if schedule_idx is not None:
-        rec.log("map/schedule", rr.Points2D(cell_centres(wpath[schedule_idx]), colors=[SCHEDULE_COLOR],
+        rec.log("map/schedule", rr.Points2D(cell_centres(wpath[schedule_idx]), colors=[SCHEDULE_COLOUR],
                                             radii=[0.35], labels=[f"fix {n}" for n in range(1, len(schedule_idx) + 1)]),
                 static=True)
     if geographic:
         rec.log("geo/route", rr.GeoLineStrings(lat_lon=[cells_lat_lon(grid, wpath)], colors=[(80, 80, 80)],
                                                radii=rr.Radius.ui_points(2.0)), static=True)
-        rec.log("geo/start", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[:1]), colors=[START_COLOR],
+        rec.log("geo/start", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[:1]), colors=[START_COLOUR],
                                           radii=rr.Radius.ui_points(6.0)), static=True)
-        rec.log("geo/goal", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[-1:]), colors=[GOAL_COLOR],
+        rec.log("geo/goal", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[-1:]), colors=[GOAL_COLOUR],
                                          radii=rr.Radius.ui_points(6.0)), static=True)
         if schedule_idx is not None:
             rec.log("geo/schedule", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[schedule_idx]),
-                                                 colors=[SCHEDULE_COLOR], radii=rr.Radius.ui_points(5.0)),
+                                                 colors=[SCHEDULE_COLOUR], radii=rr.Radius.ui_points(5.0)),
                     static=True)
     else:
         rec.log("notes", rr.TextLog(f"grid {grid.name or '(unnamed)'} is synthetic (no CRS): no geographic map view",
@@ -322,7 +321,7 @@ def _log_executions(rec, grid: GridMap, executions, geographic: bool) -> None:
     for n, execution in enumerate(executions, 1):
         failed = execution.outcome == "failed"
         base = f"map/executions/{n}"
-        colour = FAILED_TRACK_COLOR if failed else ARRIVED_TRACK_COLOR
+        colour = FAILED_TRACK_COLOUR if failed else ARRIVED_TRACK_COLOUR
         true_xy = cell_centres(execution.true)
         # No labels on the tracks (eight of them would cover the map): the entity path names each one.
         rec.log(f"{base}/true", rr.LineStrips2D([true_xy], colors=[colour], radii=[0.07]), static=True)
@@ -362,15 +361,15 @@ def _log_run(rec, grid: GridMap, run: _Run, geographic: bool, threshold_pct: flo
     fixes: list[int] = []
     for k in range(run.n_steps + 1):
         rec.set_time(TIMELINE, sequence=k)
-        rec.log("map/true/track", rr.LineStrips2D([true_xy[: k + 1]], colors=[TRUE_COLOR], radii=[0.06]))
-        rec.log("map/true/position", rr.Points2D(true_xy[k: k + 1], colors=[TRUE_COLOR], radii=[0.3]))
-        rec.log("map/dead_reckoned/track", rr.LineStrips2D([dr_xy[: k + 1]], colors=[DR_COLOR], radii=[0.06]))
-        rec.log("map/dead_reckoned/position", rr.Points2D(dr_xy[k: k + 1], colors=[DR_COLOR], radii=[0.3]))
+        rec.log("map/true/track", rr.LineStrips2D([true_xy[: k + 1]], colors=[TRUE_COLOUR], radii=[0.06]))
+        rec.log("map/true/position", rr.Points2D(true_xy[k: k + 1], colors=[TRUE_COLOUR], radii=[0.3]))
+        rec.log("map/dead_reckoned/track", rr.LineStrips2D([dr_xy[: k + 1]], colors=[DR_COLOUR], radii=[0.06]))
+        rec.log("map/dead_reckoned/position", rr.Points2D(dr_xy[k: k + 1], colors=[DR_COLOUR], radii=[0.3]))
         if run.particles is not None:
-            rec.log("map/particles", rr.Points2D(cell_centres(run.particles[k]), colors=[PARTICLE_COLOR],
+            rec.log("map/particles", rr.Points2D(cell_centres(run.particles[k]), colors=[PARTICLE_COLOUR],
                                                  radii=[0.12]))
         if geographic:
-            rec.log("geo/true_track", rr.GeoLineStrings(lat_lon=[true_ll[: k + 1]], colors=[TRUE_COLOR],
+            rec.log("geo/true_track", rr.GeoLineStrings(lat_lon=[true_ll[: k + 1]], colors=[TRUE_COLOUR],
                                                         radii=rr.Radius.ui_points(1.5)))
         if k == run.n_steps:
             break
@@ -388,9 +387,9 @@ def _log_run(rec, grid: GridMap, run: _Run, geographic: bool, threshold_pct: flo
         last = t == run.n_steps - 1
         if run.actions[t] == "localize":
             fixes.append(t)
-            rec.log("map/surfacings", rr.Points2D(true_xy[fixes], colors=[SURFACE_COLOR], radii=[0.35]))
+            rec.log("map/surfacings", rr.Points2D(true_xy[fixes], colors=[SURFACE_COLOUR], radii=[0.35]))
             if geographic:
-                rec.log("geo/surfacings", rr.GeoPoints(lat_lon=true_ll[fixes], colors=[SURFACE_COLOR],
+                rec.log("geo/surfacings", rr.GeoPoints(lat_lon=true_ll[fixes], colors=[SURFACE_COLOUR],
                                                        radii=rr.Radius.ui_points(5.0)))
             if not (last and run.outcome == "failed"):  # a fatal fix is reported as the failure below
                 rec.log("events", rr.TextLog(f"step {t}: surfaced for a GPS fix at {where(t)}",

@@ -1,107 +1,61 @@
-"""Named planner configurations for the study: a name -> (base planner, PlannerParams overrides, description).
+"""The study's view of the registry of planners (`params.PLANNER_REGISTRY`): the configurations that run.
 
-The study compares *configurations*, not bare planners, so that a variant (say `cc-pomcp-paper`, CC-POMCP
-with the paper's parameters) is one entry in `CONFIGS` and nothing else changes: the runner, the seeds (derived from the
-configuration's name), the metrics, the figures and the replay command all follow from the entry.
+A configuration is a registry entry of kind online or static: a base planner, its parameter overrides, a
+description. The optimal fixed schedule is an entry too, of kind optimal: `w2l plan` offers it, but it has no
+search and no run of its own, so the study and `w2l run` refuse it.
 
 The planners themselves are entries with no overrides: they run with the mission's parameters for their base
-planner, which are the defaults (`params.default_params`) unless the mission file sets others (docs/DESIGN.md §3),
-exactly what `w2l run` uses, so a study run can be replayed with `w2l run`.
+planner, which are the defaults (`params.default_params`) unless the mission file sets others (docs/DESIGN.md,
+"The planners"), exactly what `w2l run` uses, so a study run can be replayed with `w2l run`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
-from types import MappingProxyType
+from collections.abc import Iterator, Mapping
 
 from w2l_mission.errors import input_error
-from w2l_mission.outputs import to_json_value
-from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, PLANNERS, PlannerParams, default_params
+from w2l_mission.params import PLANNER_REGISTRY, PlannerConfig, PlannerParams, register_planner
 
-_PARAM_FIELDS = tuple(f.name for f in fields(PlannerParams) if f.name != "name")
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """One planner configuration of the study."""
-
-    name: str
-    planner: str                                  # base planner, one of params.PLANNERS
-    overrides: Mapping[str, object] = field(default_factory=dict)   # PlannerParams field -> value
-    description: str = ""
-
-    def params(self, base: PlannerParams | None = None, **study_overrides) -> PlannerParams:
-        """The parameters this configuration runs with: `base` (the mission's for the base planner; the
-        paper's when None), then this configuration's overrides, then the study-wide ones (e.g. reduced
-        simulations for a quick study); checked, one-line W2LError on a bad value."""
-        from w2l_mission.sim.run import resolve_params
-
-        params = base if base is not None else default_params(self.planner)
-        changes = {**dict(self.overrides), **{k: v for k, v in study_overrides.items() if v is not None}}
-        params = replace(params, name=self.planner, **changes)
-        return resolve_params(self.planner, params, source=f"planner configuration {self.name!r}")
-
-    def to_json(self) -> dict:
-        return {"planner": self.planner, "overrides": to_json_value(dict(self.overrides), nonfinite="string"),
-                "description": self.description}
+PAPER_CONFIGS = ("cc-pomcp-paper", "pomcp", "m1", "m2", "m3")
+STUDY_CONFIGS = ("cc-pomcp", *PAPER_CONFIGS)
+OPTIMAL_PLANNER = next(name for name, config in PLANNER_REGISTRY.items() if config.optimal)
 
 
-def _check(config: PlannerConfig) -> PlannerConfig:
-    if config.planner not in PLANNERS:
-        raise ValueError(f"configuration {config.name!r}: unknown base planner {config.planner!r}")
-    unknown = set(config.overrides) - set(_PARAM_FIELDS)
-    if unknown:
-        raise ValueError(f"configuration {config.name!r}: unknown PlannerParams field(s) {sorted(unknown)}; "
-                         f"allowed: {', '.join(_PARAM_FIELDS)}")
-    if not config.name or "," in config.name or any(c.isspace() for c in config.name):
-        raise ValueError(f"configuration name {config.name!r} must be non-empty, without spaces or commas")
-    return config
+class _Runnable(Mapping):
+    """The registry's entries that run (online or static), read live: an entry registered later is in it."""
+
+    def __getitem__(self, name: str) -> PlannerConfig:
+        config = PLANNER_REGISTRY[name]
+        if config.optimal:
+            raise KeyError(name)
+        return config
+
+    def __iter__(self) -> Iterator[str]:
+        return (name for name, config in PLANNER_REGISTRY.items() if not config.optimal)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
 
 
-_REGISTRY: dict[str, PlannerConfig] = {}
+CONFIGS: Mapping[str, PlannerConfig] = _Runnable()
+# What `w2l plan --planner` accepts: every entry of the registry, the optimal schedule included.
+PLAN_PLANNERS = tuple(PLANNER_REGISTRY)
 
 
 def register_config(name: str, planner: str, overrides: Mapping[str, object] | None = None,
                     description: str = "") -> PlannerConfig:
-    """Add a configuration to the registry (a programming error, ValueError, for a bad entry)."""
-    if name in _REGISTRY:
-        raise ValueError(f"configuration {name!r} is already registered")
-    config = _check(PlannerConfig(name, planner, MappingProxyType(dict(overrides or {})), description))
-    _REGISTRY[name] = config
-    return config
-
-
-# The study: the product's CC-POMCP, then the paper's five planners (docs/DESIGN.md §3).
-register_config("cc-pomcp", "cc-pomcp",
-                description="CC-POMCP bounding the whole mission's failure probability, c_hat = 0.10")
-register_config("cc-pomcp-paper", "cc-pomcp", PAPER_CC_POMCP_OVERRIDES,
-                description="CC-POMCP, the paper's parameters (discounted, c_hat = 0.10; docs/THRESHOLD.md)")
-register_config("pomcp", "pomcp", description="POMCP, paper parameters (no cost constraint)")
-register_config("m1", "m1", description="static: move 1, localize; repeat")
-register_config("m2", "m2", description="static: move 2, localize; repeat")
-register_config("m3", "m3", description="static: move 3, localize; repeat")
-
-PAPER_CONFIGS = ("cc-pomcp-paper", "pomcp", "m1", "m2", "m3")
-STUDY_CONFIGS = ("cc-pomcp", *PAPER_CONFIGS)
-
-# `w2l plan` also offers the optimal fixed schedule (plan/optimal.py): no search and no run of its own, so it is
-# no study configuration (a study of it would be its Monte-Carlo), only a planner of the plan.
-OPTIMAL_PLANNER = "optimal"
-
-# Read-only view of the registry for callers.
-CONFIGS: Mapping[str, PlannerConfig] = MappingProxyType(_REGISTRY)
-# What `w2l plan --planner` accepts: every configuration, then the optimal schedule.
-PLAN_PLANNERS = (*_REGISTRY, OPTIMAL_PLANNER)
+    """Add a variant of a base planner to the registry (a programming error, ValueError, for a bad entry)."""
+    return register_planner(name, planner, overrides, description)
 
 
 def get_config(name: str, source: str = "--planners") -> PlannerConfig:
-    """The configuration called `name`, or a one-line W2LError listing the known ones."""
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise input_error(source, None, f"unknown planner configuration {name!r}; choose from "
-                                        f"{', '.join(_REGISTRY)}") from None
+    """The configuration called `name`, or a one-line W2LError listing the ones that run."""
+    config = PLANNER_REGISTRY.get(name)
+    if config is None or config.optimal:
+        why = (f"{name!r} is a planner of `w2l plan` only (no search and no run of its own); "
+               if config is not None else f"unknown planner configuration {name!r}; ")
+        raise input_error(source, None, f"{why}choose from {', '.join(CONFIGS)}")
+    return config
 
 
 def scenario_params(scenario, name: str, source: str = "--planner", **overrides) -> tuple[PlannerConfig, PlannerParams]:
@@ -113,4 +67,5 @@ def scenario_params(scenario, name: str, source: str = "--planner", **overrides)
     return config, config.params(mission_params.get(config.planner), **overrides)
 
 
-__all__ = ["PlannerConfig", "CONFIGS", "PLAN_PLANNERS", "OPTIMAL_PLANNER", "PAPER_CONFIGS", "STUDY_CONFIGS", "register_config", "get_config", "scenario_params"]
+__all__ = ["PlannerConfig", "CONFIGS", "PLAN_PLANNERS", "OPTIMAL_PLANNER", "PAPER_CONFIGS", "STUDY_CONFIGS",
+           "register_config", "get_config", "scenario_params"]

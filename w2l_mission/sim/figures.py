@@ -25,7 +25,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: 
 
 from w2l_mission.geo.picture import draw_map, grid_extent  # noqa: E402
 from w2l_mission.outputs import atomic_path  # noqa: E402
-from w2l_mission.sim.metrics import CAUSES, THRESHOLD_PCT, CellMetrics  # noqa: E402
+from w2l_mission.constants import THRESHOLD_PCT  # noqa: E402
+from w2l_mission.sim.metrics import CAUSES, CellMetrics  # noqa: E402
 
 FORMATS = ("png", "pdf")
 CAUSE_HATCH = {"grounding": "", "left-map": "//", "no-surface": "xx"}

@@ -26,8 +26,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from w2l_mission.constants import THRESHOLD_PCT
+
 CAUSES = ("grounding", "left-map", "no-surface")
-THRESHOLD_PCT = 10.0        # the paper's constraint: at most 10 % of the belief's particles may fail
 
 TIMING_COLUMNS = ("decision_ms_median", "decision_ms_p90", "run_wall_s_mean")
 
@@ -178,7 +179,8 @@ def _ms(x: float) -> str:
 def summary_markdown_table(metrics: Sequence[CellMetrics]) -> str:
     """A Markdown table of the headline metrics (rates in %)."""
     head = ("| env | planner | runs | success % | failure % [95 % CI] | grounding % | left map % | no-surface % "
-            "| timeout % | localizations | cum. collision % | runs > 10 % | return | steps | decision ms "
+            f"| timeout % | localizations | cum. collision % | runs > {THRESHOLD_PCT:g} % | return | steps "
+            "| decision ms "
             "median / p90 |")
     rule = "|" + "---|" * (head.count("|") - 1)
     rows = [head, rule]

@@ -134,7 +134,7 @@ def run_model(auv, *, planner: str, params: PlannerParams, seed: int, max_steps:
 
     online = policy is None and planner in ONLINE_PLANNERS
     hlp = OnlinePlanner(auv.problem(), params) if online else policy or StaticPlanner(planner)
-    n = int(params.particles)
+    n = int(params.belief.particles)
     belief = auv.initial_belief(n)
     roots = np.empty((n, auv.state_dim), STATE_DTYPE)
     state = auv.initial_state(None if nominal else vehicle_rng)
@@ -194,7 +194,7 @@ def run_model(auv, *, planner: str, params: PlannerParams, seed: int, max_steps:
         rec.planning_time_s.append(planning)
         rec.total_return += float(reward)
         rec.discounted_return += discount * float(reward)
-        discount *= float(params.gamma)
+        discount *= float(params.search.gamma)
         rec.localizations += int(action == LOCALIZE)
         rec.steps = t + 1
         true_cell, dr_cell = auv.cells(state)

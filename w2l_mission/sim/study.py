@@ -27,11 +27,12 @@ import sys
 import time
 import zlib
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from w2l_mission.constants import THRESHOLD_PCT
 from w2l_mission.errors import OutputError, W2LError, check_whole, input_error
 from w2l_mission import signals
 from w2l_mission.signals import Interrupted
@@ -210,8 +211,6 @@ def execute(task: Task) -> dict:
 def warm_up(envs: Sequence[str] = ("training",)) -> float:
     """Load (or compile, on an empty numba cache) the compiled code and build the scenarios, once per
     process, so that the first real runs are not charged for it. Returns the seconds it took."""
-    from dataclasses import replace
-
     from w2l_mission.params import default_params
     from w2l_mission.sim.run import run_scenario
 
@@ -222,7 +221,7 @@ def warm_up(envs: Sequence[str] = ("training",)) -> float:
     # Two steps of each kind of planner with tiny searches: the compiled code is shape-generic, so this
     # loads every specialization the study uses. Each run reseeds, so this does not touch later runs.
     for planner in ("cc-pomcp", "pomcp", "m1"):
-        params = replace(default_params(planner), simulations=8, particles=8)
+        params = default_params(planner).with_changes(simulations=8, particles=8)
         run_scenario(_scenario(envs[0]), planner, seed=0, params=params, max_steps=2)
     return time.perf_counter() - began
 
@@ -582,7 +581,7 @@ def _write_manifest(outdir: Path, manifest: dict) -> None:
 
 
 def _params_json(params: PlannerParams) -> dict:
-    return to_json_value(asdict(params), nonfinite="string")
+    return to_json_value(params.flat(), nonfinite="string")
 
 
 def run_study(spec: StudySpec, outdir: str | Path, *, jobs: int | None = None, dask: str | None = None,
@@ -763,7 +762,8 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
                     f" over {len(sessions)} sessions (" + ", ".join(f"{_duration(s['wall_s'])} for {s['executed']} runs"
                                                             for s in sessions) + ")"))
     lines += ["", f"Rates in % of runs; ± is one standard deviation over runs; **>** marks a mean cumulative "
-              f"collision percentage above the {met.THRESHOLD_PCT:g} % threshold; 'runs > 10 %' is the share of "
+              f"collision percentage above the {THRESHOLD_PCT:g} % threshold; 'runs > {THRESHOLD_PCT:g} %' is the "
+              "share of "
               "runs above it. Decision time: median / 90th percentile over every decision (ms).", "",
               met.summary_markdown_table(result.metrics), "",
               "Files: `summary.csv` (every metric), `localizations.csv` (surfacings per cell), "

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from w2l_mission.constants import PROBABILITY_SUM_TOLERANCE
 from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS
 from w2l_mission.params import ModelParams, PlannerParams
@@ -86,7 +87,7 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
     for name, p in zip(names, probs):
         if not (0.0 <= p <= 1.0):
             raise input_error("model", name, f"must be a probability in [0, 1], got {p}")
-    if abs(sum(probs) - 1.0) > 1e-9:
+    if abs(sum(probs) - 1.0) > PROBABILITY_SUM_TOLERANCE:
         raise input_error("model", "p_move_ok + p_overshoot + p_undershoot",
                           f"must sum to 1, got {sum(probs):.6g}")
     if model.gps_noise_m < 0:
@@ -105,13 +106,16 @@ def build_model(classes: np.ndarray, direction: np.ndarray, goal, model: ModelPa
                          direction.astype(np.int64).ravel(), path_index.ravel()])
     sigma_cells = model.gps_noise_m / cell_size if cell_size > 0 else 0.0
     traffic = traffic_array(surface_risk, (h, w))
-    mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal,
-                                   planner.r_move, planner.r_localize, planner.r_fail, sigma_cells,
-                                   float(planner.fix_outside_no_surface), float(traffic.size > 0),
-                                   model.reinvigoration if planner.filter_spread_in_model else 0.0], np.float64),
+    mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot,
+                                   planner.rewards.r_goal, planner.rewards.r_move, planner.rewards.r_localize,
+                                   planner.rewards.r_fail, sigma_cells,
+                                   float(planner.rewards.fix_outside_no_surface), float(traffic.size > 0),
+                                   model.reinvigoration if planner.rewards.filter_spread_in_model else 0.0],
+                                  np.float64),
                          traffic])
-    outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
-                planner.r_localize, planner.r_localize + planner.r_fail)
+    outcomes = (planner.rewards.r_move, planner.rewards.r_move + planner.rewards.r_goal,
+                planner.rewards.r_move + planner.rewards.r_fail,
+                planner.rewards.r_localize, planner.rewards.r_localize + planner.rewards.r_fail)
     start = (int(path[0, 0]), int(path[0, 1])) if path is not None else (gr, gc)
     return GridModel(mi=mi, mf=mf, shape=(h, w), goal=(gr, gc), start=start, r_min=min(outcomes),
                      r_max=max(outcomes), cell_size=float(cell_size), reinvigoration=float(model.reinvigoration),

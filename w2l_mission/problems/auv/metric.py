@@ -1005,10 +1005,10 @@ def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np
     coarse = hazard_codes(clearance.reshape(h, k, w, k).min(axis=(1, 3)), None,
                           (hazard_classes == NO_SURFACE).reshape(h, k, w, k).any(axis=(1, 3)))
     scalars = np.zeros(MF_HEADER)
-    scalars[MF_R_GOAL], scalars[MF_R_MOVE] = planner.r_goal, planner.r_move
-    scalars[MF_R_LOC], scalars[MF_R_FAIL] = planner.r_localize, planner.r_fail
-    scalars[MF_FIX_OUTSIDE_NS] = float(planner.fix_outside_no_surface)
-    scalars[MF_NO_REPEAT_FIX] = float(planner.horizon == "steps")
+    scalars[MF_R_GOAL], scalars[MF_R_MOVE] = planner.rewards.r_goal, planner.rewards.r_move
+    scalars[MF_R_LOC], scalars[MF_R_FAIL] = planner.rewards.r_localize, planner.rewards.r_fail
+    scalars[MF_FIX_OUTSIDE_NS] = float(planner.rewards.fix_outside_no_surface)
+    scalars[MF_NO_REPEAT_FIX] = float(planner.search.horizon == "steps")
     scalars[MF_SIGMA_ALONG], scalars[MF_SIGMA_CROSS] = sigma_along, sigma_cross
     scalars[MF_RANDOM_WALK] = nav.random_walk_m_per_sqrt_m
     scalars[MF_SPEED], scalars[MF_INV_SPEED] = speed, 1.0 / speed
@@ -1033,8 +1033,9 @@ def build_metric_model(*, classes: np.ndarray, cell_size: float, route_cells: np
     scalars[MF_RATE_VARIANCE_SCALE] = math.sqrt((low * low + low * high + high * high) / 3.0)
     mf = np.concatenate([scalars, stations.ravel(), codes.ravel(), current[0].ravel(), current[1].ravel(),
                          coarse.ravel(), legs.ravel(), traffic])
-    outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
-                planner.r_localize, planner.r_localize + planner.r_fail)
+    outcomes = (planner.rewards.r_move, planner.rewards.r_move + planner.rewards.r_goal,
+                planner.rewards.r_move + planner.rewards.r_fail,
+                planner.rewards.r_localize, planner.rewards.r_localize + planner.rewards.r_fail)
     return MetricModel(mi=mi, mf=mf, shape=(h, w), cell_size=float(cell_size), r_min=min(outcomes),
                        r_max=max(outcomes), stations=stations, station_is_vertex=is_vertex,
                        station_path_index=nearest,
