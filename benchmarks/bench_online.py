@@ -24,7 +24,7 @@ from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.scenario import builtin_scenario, load_scenario, resolve_mission
 from w2l_mission.sim.configs import scenario_params
 from w2l_mission.sim.run import default_max_steps
-from w2l_mission.solver.planner import check_planner_params
+from w2l_mission.params import check_planner_params
 
 
 def one_mission(name: str, runs: int, seed: int, overrides: dict) -> dict:

@@ -7,11 +7,13 @@ import pytest
 
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, RIGHT
-from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, default_params, paper_params
+from w2l_mission.params import (
+    PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerParams, check_planner_params, default_params, paper_params,
+)
 from w2l_mission.problems.auv.grid import (
     LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, build_model, initial_state,
 )
-from w2l_mission.solver.planner import Decision, OnlinePlanner, check_planner_params
+from w2l_mission.solver.planner import Decision, OnlinePlanner
 from w2l_mission.solver.search import seed_numba
 from w2l_mission.sim.run import run_once
 

@@ -1,5 +1,5 @@
 """Vehicle, navigation, model and planner parameters with their defaults, the rules they obey, and the registry
-of planners (docs/DESIGN.md, "Parameters").
+of planners (docs/DESIGN.md, "The planners").
 
 One place for every default and every planner parameter's rule: the mission file (`w2l_mission.config`), the
 command line, the study's configurations and the solver all check a planner's parameters with

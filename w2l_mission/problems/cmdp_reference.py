@@ -306,7 +306,8 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
     problem = reference_problem(cmdp)
 
     def carry(budget, action, a_lo, a_hi, p_lo, q_c, c_t):
-        planner = OnlinePlanner(problem, params.with_changes(c_hat=float(budget)), source="cmdp-reference")
+        planner = OnlinePlanner(problem, params, source="cmdp-reference")
+        planner.c_hat = float(budget)   # the running budget, state rather than a parameter: it may reach 0
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
                             np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n))
