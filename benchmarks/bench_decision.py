@@ -70,8 +70,8 @@ def main() -> int:
     training = builtin_scenario("training")
     run_model(auv, planner="cc-pomcp", params=params, seed=0, max_steps=2)   # compile (or load) before timing
 
-    print(f"CC-POMCP decision on {scenario.name} ({auv.kind} model, {params.particles} particles, "
-          f"{params.simulations} simulations); {cpu_name()}, Python {platform.python_version()}")
+    print(f"CC-POMCP decision on {scenario.name} ({auv.kind} model, {params.belief.particles} particles, "
+          f"{params.search.simulations} simulations); {cpu_name()}, Python {platform.python_version()}")
     print(f"{'measurement':<12} {'decisions':>9} {'wall ms':>8} {'cpu ms':>8} {'floor ms':>9} {'wall/floor':>10} "
           f"{'cpu/floor':>9}")
     walls, cpus = [], []

@@ -24,7 +24,7 @@ from w2l_mission.scenario import scenario_from_grid
 from w2l_mission.solver.interface import STATE_DTYPE
 from w2l_mission.solver.search import seed_numba
 
-PARAMS = replace(default_params("cc-pomcp"), simulations=60, particles=60)
+PARAMS = default_params("cc-pomcp").with_changes(simulations=60, particles=60)
 
 
 def check_problems():

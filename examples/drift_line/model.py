@@ -14,7 +14,7 @@ from drift_line.kernels import (
 )
 from w2l_mission.errors import input_error
 from w2l_mission.geo.path import route_indices
-from w2l_mission.problems.auv.builders import with_route_horizon
+from w2l_mission.problems.auv.builders import reward_bounds, with_route_horizon
 from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, FIXED, HORIZON_ACTIONS, N_ACTIONS, STATUS, TC, TR
 from w2l_mission.solver.interface import STATE_DTYPE, Problem
 
@@ -152,15 +152,15 @@ def build(scenario, params) -> DriftLineModel:
     heading = np.vstack([heading[:1], heading])
     normals = np.column_stack([-heading[:, 1], heading[:, 0]])   # left of the direction of travel, (row, col)
     scalars = np.zeros(MF_HEADER)
-    scalars[MF_R_MOVE], scalars[MF_R_LOC] = params.r_move, params.r_localize
-    scalars[MF_R_GOAL], scalars[MF_R_FAIL] = params.r_goal, params.r_fail
+    rewards = params.rewards
+    scalars[MF_R_MOVE], scalars[MF_R_LOC] = rewards.r_move, rewards.r_localize
+    scalars[MF_R_GOAL], scalars[MF_R_FAIL] = rewards.r_goal, rewards.r_fail
     scalars[MF_CELL], scalars[MF_HALF_WIDTH] = cell, half_width
     scalars[MF_SIGMA_RATE] = nav.cross_track_pct / 100.0
-    scalars[MF_FIX_OUTSIDE_NS] = float(params.fix_outside_no_surface)
+    scalars[MF_FIX_OUTSIDE_NS] = float(rewards.fix_outside_no_surface)
     h, w = grid.classes.shape
     mi = np.concatenate([np.array([h, w, len(path)], np.int64), grid.classes.astype(np.int64).ravel(), path.ravel()])
     mf = np.concatenate([scalars, normals.ravel(), lengths])
-    outcomes = (params.r_move, params.r_move + params.r_goal, params.r_move + params.r_fail, params.r_localize,
-                params.r_localize + params.r_fail)
-    model = DriftLineModel(mi=mi, mf=mf, path=path, cell_size=cell, r_min=min(outcomes), r_max=max(outcomes))
+    r_min, r_max = reward_bounds(rewards)
+    model = DriftLineModel(mi=mi, mf=mf, path=path, cell_size=cell, r_min=r_min, r_max=r_max)
     return with_route_horizon(model, grid.classes, 1.0)

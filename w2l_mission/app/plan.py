@@ -127,7 +127,7 @@ def _write_plan_files(outputs: OutputSet, result: PlanResult, plan, route, has_r
 def _write_review(destination: Path, result: PlanResult, target: Path) -> None:
     from w2l_mission.review import write_review
 
-    c_hat = result.params.c_hat
+    c_hat = result.params.search.c_hat
     try:
         write_review(destination, result.scenario, result.record, schedule=result.review_schedule,
                      recording_id=f"{result.scenario.name}/{result.label}/seed-{result.seed}",

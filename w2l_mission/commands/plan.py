@@ -118,7 +118,7 @@ def _print_summary(outcome) -> None:
         # stderr, like every warning: a script reading the summary on stdout still sees it, and a user piping
         # stdout to a file still gets it on the terminal.
         print(f"warning: plan {scenario.name}: P(failure) {100 * risk.p_fail:.1f} % is above the planner's "
-              f"failure budget of {100 * result.params.c_hat:g} % (see report.md)", file=sys.stderr)
+              f"failure budget of {100 * result.params.search.c_hat:g} % (see report.md)", file=sys.stderr)
     for other in result.baselines:
         print(f"  vs {other.policy:<14} P(failure) {100 * other.risk.p_fail:5.1f} %, "
               f"{other.risk.surfacings_mean - other.risk.arrival_fixes_mean:5.2f} planned fixes + "

@@ -14,7 +14,7 @@ import numpy as np
 import rasterio
 
 from w2l_mission.geo.grid import CLASS_NAMES, GridMap
-from w2l_mission.geo.rasterize import CLASS_COLOURS
+from w2l_mission.constants import CLASS_COLOURS
 from w2l_mission.outputs import atomic_path, write_text_atomic
 
 

@@ -35,11 +35,6 @@ BYTES_PER_CELL = NUMPY_BYTES_PER_CELL + PYTHON_BYTES_PER_CELL
 MIN_CELLS_ACROSS = 3
 MAX_SPAN_DEG = 10.0
 
-CLASS_COLOURS = {
-    WATER: (166, 206, 227),        # light blue
-    LAND: (205, 170, 125),         # tan
-    NO_SURFACE: (250, 128, 114),   # salmon, as the paper draws shipping lanes
-}
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 from w2l_mission.errors import NoSchedule, check_whole, input_error
 from w2l_mission.geo.grid import NO_SURFACE
-from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS
+from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS, planner_entry
 from w2l_mission.plan.candidates import RouteChoice, choose_route
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, WITHIN, Certified, Optimum, certify, estimated_success
 from w2l_mission.plan.schedule import (
@@ -160,7 +160,7 @@ def belief_prediction(auv, schedule, params, *, runs: int, seed: int, max_steps:
     records = seeded_runs(auv, params, stream_seed=derived_seed(seed, PREDICTION_STREAM), runs=runs,
                           max_steps=max_steps, planner="schedule", policy=lambda: SchedulePolicy(schedule))
     p, half = mean_ci95([r.predicted_risk for r in records])
-    particles = int(params.particles)
+    particles = int(params.belief.particles)
     lo, hi = clopper_pearson(int(round(p * particles)), particles)
     return {"p_fail": p, "p_fail_ci95": [max(0.0, min(lo, p - half)), min(1.0, max(hi, p + half))],
             "particles": particles, "runs": int(runs), "steps": float(np.mean([r.steps for r in records]))}
@@ -207,7 +207,7 @@ def _check_counts(runs: int, online_runs: int, max_runs: int) -> None:
 def _planner_and_params(scenario, label: str, params):
     """(the base planner, its parameters on this scenario): `params` given replaces the configuration's. The
     optimal planner runs no search; its budget is the mission's CC-POMCP c_hat."""
-    if label == OPTIMAL:
+    if planner_entry(label).optimal:
         _config, default_params = scenario_params(scenario, "cc-pomcp")
         return OPTIMAL, default_params if params is None else resolve_params("cc-pomcp", params)
     config, default_params = scenario_params(scenario, label)
@@ -307,10 +307,10 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     timings["route_choice_s"] = time.perf_counter() - t0 - timings["optimum_s"]
     auv = build_auv_model(scenario, params)
     max_steps = default_max_steps(auv.n_points, scenario.model)
-    certifier = Certifier(auv, auv.n_points, float(params.c_hat), runs=runs, max_runs=max_runs, seed=risk_seed,
+    certifier = Certifier(auv, auv.n_points, float(params.search.c_hat), runs=runs, max_runs=max_runs, seed=risk_seed,
                           max_steps=max_steps)
     record = predicted = None
-    if planner == OPTIMAL:
+    if planner_entry(planner).optimal:
         schedule, cert, repair = _optimal_export(optimum, certifier.c_hat)
     else:
         record, schedule, predicted = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,

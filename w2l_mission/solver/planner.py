@@ -3,19 +3,20 @@
 A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem,
 params)` is POMCP or CC-POMCP depending on `params.name`, and `decide(root_particles)` plans one real step
 (or raises `NoDecision` where the search could choose no action), `observe(decision, cost)` updates the budget
-after it (CC-POMCP only, docs/DESIGN.md §3). Every parameter is checked here, in Python, and packed once into
+after it (CC-POMCP only, docs/DESIGN.md §3). Every parameter is checked (`params.check_planner_params`), in Python, and packed once into
 the search's settings record (`search.pack_settings`) before anything reaches compiled code.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from w2l_mission.errors import input_error
-from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, ROOT_VALUES, PLANNERS, PlannerParams
+# One validator for every planner parameter, shared with the mission file, the command line and the study.
+from w2l_mission.params import ONLINE_PLANNERS, PlannerParams, check_planner_params
 from w2l_mission.solver.interface import (
     LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Problem, entry_point, first_class,
 )
@@ -28,42 +29,6 @@ LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
 TOLERANCES = {"stderr": TOLERANCE_STDERR, "ucb": TOLERANCE_UCB}
 
 
-def check_planner_params(params: PlannerParams, source: str = "planner") -> PlannerParams:
-    """Raise W2LError (one line, naming the field) for a parameter the planners cannot use."""
-
-    def bad(name: str, message: str):
-        return input_error(source, name, message)
-
-    if params.name not in PLANNERS:
-        raise bad("name", f"unknown planner {params.name!r}; choose one of {', '.join(PLANNERS)}")
-    for name in ("particles", "simulations", "depth"):
-        value = getattr(params, name)
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise bad(name, f"must be a whole number >= 1, got {value!r}")
-    if not (isinstance(params.gamma, (int, float)) and 0.0 < params.gamma <= 1.0):
-        raise bad("gamma", f"must be in (0, 1], got {params.gamma!r}")
-    if not isinstance(params.c_hat, (int, float)) or math.isnan(params.c_hat) or params.c_hat < 0:
-        raise bad("c_hat", f"must be >= 0 (a probability of failure), got {params.c_hat!r}")
-    for name in ("kappa", "alpha", "nu", "tau", "lambda_init"):
-        value = getattr(params, name)
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise bad(name, f"must be a finite number >= 0, got {value!r}")
-    for name, choices in (("lambda_step", LAMBDA_SCHEDULES), ("mixture_tolerance", TOLERANCES),
-                          ("root_values", ROOT_VALUES), ("horizon", HORIZONS)):
-        value = getattr(params, name)
-        if value not in choices:
-            raise bad(name, f"unknown {name.replace('_', ' ')} {value!r}; choose one of {', '.join(choices)}")
-    for name in ("fix_outside_no_surface", "expected_cost_budget", "filter_spread_in_model"):
-        value = getattr(params, name)
-        if not isinstance(value, (bool, int, np.integer)) or value not in (0, 1):
-            raise bad(name, f"must be 0 (the paper's behaviour) or 1, got {value!r}")
-    for name in ("r_goal", "r_localize", "r_fail", "r_move"):
-        value = getattr(params, name)
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise bad(name, f"must be a finite number, got {value!r}")
-    return params
-
-
 def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
     """The bound on lambda (docs/DESIGN.md §3): the range of a simulation's return over the Slater margin tau
     (tau defaulting to c_hat), as in Lee et al. (2018)'s lambda* <= (V_R_max - V_R_min) / tau.
@@ -72,13 +37,13 @@ def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
     (R_max - R_min): the range is (R_max - R_min) (sum_{k<depth} gamma^k + 2 depth + 1), finite for gamma = 1.
     With an infinite budget (POMCP's c_hat) lambda never needs to grow, so its bound is 0.
     """
-    tau = params.tau if params.tau > 0 else params.c_hat
+    tau = params.search.tau if params.search.tau > 0 else params.search.c_hat
     if math.isinf(tau):
         return 0.0
     if tau <= 0:
         return math.inf
-    depth = int(params.depth)
-    gamma = float(params.gamma)
+    depth = int(params.search.depth)
+    gamma = float(params.search.gamma)
     discounted = depth if gamma == 1.0 else (1.0 - gamma ** depth) / (1.0 - gamma)
     other_steps = steps_cap(depth)
     return (r_max - r_min) * (discounted + other_steps) / tau
@@ -132,36 +97,38 @@ class OnlinePlanner:
     """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next."""
 
     def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner"):
-        check_planner_params(params, source)
+        params = check_planner_params(params, source)
         if params.name not in ONLINE_PLANNERS:
             raise input_error(source, "name", f"{params.name!r} is not an online planner")
         self.problem = problem
         self.params = params
         self.constrained = params.name == "cc-pomcp"
-        self.lam = float(params.lambda_init) if self.constrained else 0.0
-        self.c_hat = float(params.c_hat)
+        self.lam = float(params.search.lambda_init) if self.constrained else 0.0
+        self.c_hat = float(params.search.c_hat)
         # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md §3); the paper's
         # horizon in steps is its depth as given.
-        self.depth = max(int(params.depth), int(problem.min_depth)) if params.horizon == "moves" else int(params.depth)
-        lam_bound = (lambda_max(replace(params, depth=self.depth), problem.r_min, problem.r_max)
+        self.depth = (max(int(params.search.depth), int(problem.min_depth)) if params.search.horizon == "moves"
+                      else int(params.search.depth))
+        lam_bound = (lambda_max(params.with_changes(depth=self.depth), problem.r_min, problem.r_max)
                      if self.constrained else 0.0)
         every_action = (1 << problem.n_actions) - 1
-        self.horizon_mask = (int(problem.horizon_actions) if params.horizon == "moves" and problem.horizon_actions >= 0
-                             else every_action)
+        self.horizon_mask = (int(problem.horizon_actions)
+                             if params.search.horizon == "moves" and problem.horizon_actions >= 0 else every_action)
         # Exploration on the scale of Q_R - lambda*Q_C: kappa is given for the rewards' range, and a step's
         # scalarized reward spans (R_max - R_min) + lambda*C_max.
         r_range = problem.r_max - problem.r_min
-        self.kappa_lambda = float(params.kappa) * problem.c_max / r_range if r_range > 0 else 0.0
+        self.kappa_lambda = float(params.search.kappa) * problem.c_max / r_range if r_range > 0 else 0.0
         # Resolved once: the problem's functions as first-class values, the settings as the search's record,
         # and the compiled search.
         self._model = GenerativeModel(first_class(problem.step, STEP_SIG), first_class(problem.rollout, ROLLOUT_SIG),
                                       first_class(problem.legal, LEGAL_SIG), problem.mi, problem.mf)
+        p = params.search
         self.settings = pack_settings(
-            n_actions=problem.n_actions, horizon_mask=self.horizon_mask, simulations=params.simulations,
-            depth=self.depth, gamma=params.gamma, kappa=params.kappa, kappa_lambda=self.kappa_lambda,
-            constrained=self.constrained, lam_max=lam_bound, alpha=params.alpha,
-            schedule=LAMBDA_SCHEDULES[params.lambda_step], nu=params.nu,
-            tolerance=TOLERANCES[params.mixture_tolerance], greedy=params.root_values == "greedy")
+            n_actions=problem.n_actions, horizon_mask=self.horizon_mask, simulations=p.simulations,
+            depth=self.depth, gamma=p.gamma, kappa=p.kappa, kappa_lambda=self.kappa_lambda,
+            constrained=self.constrained, lam_max=lam_bound, alpha=p.alpha,
+            schedule=LAMBDA_SCHEDULES[p.lambda_step], nu=p.nu,
+            tolerance=TOLERANCES[p.mixture_tolerance], greedy=p.root_values == "greedy")
         self._root = RootValues(np.zeros(problem.n_actions, np.int64), np.zeros(problem.n_actions, np.float64),
                                 np.zeros(problem.n_actions, np.float64), np.zeros(problem.n_actions, np.float64))
         self._search = entry_point(search, SEARCH_SIG)
@@ -200,9 +167,9 @@ class OnlinePlanner:
         """
         if not self.constrained:
             return
-        if self.params.expected_cost_budget:
+        if self.params.search.expected_cost_budget:
             if math.isnan(expected_cost):
                 raise ValueError("expected_cost_budget: observe() needs the step's expected cost C(b, a)")
             cost = expected_cost
-        self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.gamma), decision.mixed,
+        self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.search.gamma), decision.mixed,
                                         decision.p_played, float(decision.root_qc[decision.other])))

@@ -43,8 +43,6 @@ def execute(task: Task) -> dict:
 def warm_up(envs: Sequence[str] = ("training",)) -> float:
     """Load (or compile, on an empty numba cache) the compiled code and build the scenarios, once per
     process, so that the first real runs are not charged for it. Returns the seconds it took."""
-    from dataclasses import replace
-
     from w2l_mission.params import default_params
     from w2l_mission.sim.run import run_scenario
 
@@ -55,7 +53,7 @@ def warm_up(envs: Sequence[str] = ("training",)) -> float:
     # Two steps of each kind of planner with tiny searches: the compiled code is shape-generic, so this
     # loads every specialization the study uses. Each run reseeds, so this does not touch later runs.
     for planner in ("cc-pomcp", "pomcp", "m1"):
-        params = replace(default_params(planner), simulations=8, particles=8)
+        params = default_params(planner).with_changes(simulations=8, particles=8)
         run_scenario(_scenario(envs[0]), planner, seed=0, params=params, max_steps=2)
     return time.perf_counter() - began
 

@@ -14,7 +14,6 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -247,4 +246,4 @@ def _write_manifest(outdir: Path, manifest: dict) -> None:
 
 
 def _params_json(params: PlannerParams) -> dict:
-    return to_json_value(asdict(params), nonfinite="string")
+    return to_json_value(params.flat(), nonfinite="string")

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from w2l_mission.constants import THRESHOLD_PCT
 from w2l_mission.outputs import OutputSet, write_text_atomic
 from w2l_mission.sim import metrics as met
 from w2l_mission.sim.configs import get_config
@@ -48,8 +49,8 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
                     f" over {len(sessions)} sessions (" + ", ".join(f"{_duration(s['wall_s'])} for {s['executed']} runs"
                                                             for s in sessions) + ")"))
     lines += ["", f"Rates in % of runs; ± is one standard deviation over runs; **>** marks a mean cumulative "
-              f"collision percentage above the {met.THRESHOLD_PCT:g} % threshold; 'runs > 10 %' is the share of "
-              "runs above it. Decision time: median / 90th percentile over every decision (ms).", "",
+              f"collision percentage above the {THRESHOLD_PCT:g} % threshold; 'runs > {THRESHOLD_PCT:g} %' is the "
+              "share of runs above it. Decision time: median / 90th percentile over every decision (ms).", "",
               met.summary_markdown_table(result.metrics), "",
               "Files: `summary.csv` (every metric), `localizations.csv` (surfacings per cell), "
               "`results.jsonl` (one line per run), `figures/`.", "",

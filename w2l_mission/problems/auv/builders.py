@@ -54,3 +54,11 @@ def unsafe_stretch(classes, point_cells, leg_cells: float) -> int:
         run = run + 1 if unsafe else 0
         longest = max(longest, run)
     return longest
+
+
+def reward_bounds(rewards) -> tuple[float, float]:
+    """The least and the most one step can earn under `rewards` (`params.AuvRewards`): a move, an arrival, a
+    failure on a move, a fix, a failure on a fix. The search scales its exploration by this range."""
+    outcomes = (rewards.r_move, rewards.r_move + rewards.r_goal, rewards.r_move + rewards.r_fail,
+                rewards.r_localize, rewards.r_localize + rewards.r_fail)
+    return min(outcomes), max(outcomes)

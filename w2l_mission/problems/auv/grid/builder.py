@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from w2l_mission.constants import PROBABILITY_SUM_TOLERANCE
 from w2l_mission.errors import input_error
 from w2l_mission.geo.grid import LAND
 from w2l_mission.model_registry import register
 from w2l_mission.params import ModelParams, PlannerParams
-from w2l_mission.problems.auv.builders import traffic_array, with_route_horizon
+from w2l_mission.problems.auv.builders import reward_bounds, traffic_array, with_route_horizon
 from w2l_mission.problems.auv.grid.model import GridModel
 
 NAME = "paper-grid"
@@ -48,7 +49,7 @@ def build_grid_model(classes: np.ndarray, direction: np.ndarray, goal, model: Mo
     for name, p in zip(names, probs):
         if not (0.0 <= p <= 1.0):
             raise input_error("model", name, f"must be a probability in [0, 1], got {p}")
-    if abs(sum(probs) - 1.0) > 1e-9:
+    if abs(sum(probs) - 1.0) > PROBABILITY_SUM_TOLERANCE:
         raise input_error("model", "p_move_ok + p_overshoot + p_undershoot",
                           f"must sum to 1, got {sum(probs):.6g}")
     if model.gps_noise_m < 0:
@@ -67,16 +68,16 @@ def build_grid_model(classes: np.ndarray, direction: np.ndarray, goal, model: Mo
                          direction.astype(np.int64).ravel(), path_index.ravel()])
     sigma_cells = model.gps_noise_m / cell_size if cell_size > 0 else 0.0
     traffic = traffic_array(surface_risk, (h, w))
-    mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, planner.r_goal,
-                                   planner.r_move, planner.r_localize, planner.r_fail, sigma_cells,
-                                   float(planner.fix_outside_no_surface), float(traffic.size > 0),
-                                   model.reinvigoration if planner.filter_spread_in_model else 0.0], np.float64),
+    r = planner.rewards
+    mf = np.concatenate([np.array([model.p_move_ok, model.p_overshoot, model.p_undershoot, r.r_goal, r.r_move,
+                                   r.r_localize, r.r_fail, sigma_cells, float(r.fix_outside_no_surface),
+                                   float(traffic.size > 0),
+                                   model.reinvigoration if r.filter_spread_in_model else 0.0], np.float64),
                          traffic])
-    outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
-                planner.r_localize, planner.r_localize + planner.r_fail)
+    r_min, r_max = reward_bounds(r)
     start = (int(path[0, 0]), int(path[0, 1])) if path is not None else (gr, gc)
-    return GridModel(mi=mi, mf=mf, shape=(h, w), goal=(gr, gc), start=start, r_min=min(outcomes),
-                     r_max=max(outcomes), cell_size=float(cell_size), reinvigoration=float(model.reinvigoration),
+    return GridModel(mi=mi, mf=mf, shape=(h, w), goal=(gr, gc), start=start, r_min=r_min,
+                     r_max=r_max, cell_size=float(cell_size), reinvigoration=float(model.reinvigoration),
                      path=np.zeros((0, 2), np.int64) if path is None else path)
 
 

@@ -14,7 +14,7 @@ from w2l_mission.geo.grid import LAND, NO_SURFACE
 from w2l_mission.geo.path import route_indices
 from w2l_mission.model_registry import register
 from w2l_mission.params import NavigationParams, PlannerParams
-from w2l_mission.problems.auv.builders import traffic_array, with_route_horizon
+from w2l_mission.problems.auv.builders import reward_bounds, traffic_array, with_route_horizon
 from w2l_mission.problems.auv.metric.kernels import (
     LAND_CODE, MF_CELL, MF_CURRENT_DRIFTS_DR, MF_CURRENT_E, MF_CURRENT_N, MF_CURRENT_SIGMA, MF_CURRENT_VARIES,
     MF_FINE_CELL, MF_FIX_OUTSIDE_NS, MF_GOAL_RADIUS, MF_GPS_SIGMA, MF_HEADER, MF_INV_CELL, MF_INV_CORRELATION_TIME,
@@ -61,10 +61,9 @@ def build_metric_model(scenario, planner: PlannerParams, source: str = "vehicle.
     mi, mf = _arrays(collision, stations, current, traffic_array(traffic.risk if traffic is not None else None,
                                                                  classes.shape),
                      _scalars(nav, scenario.vehicle, planner, collision, current))
-    outcomes = (planner.r_move, planner.r_move + planner.r_goal, planner.r_move + planner.r_fail,
-                planner.r_localize, planner.r_localize + planner.r_fail)
-    return MetricModel(mi=mi, mf=mf, shape=classes.shape, cell_size=cell_size, r_min=min(outcomes),
-                       r_max=max(outcomes), stations=stations, station_is_vertex=is_vertex,
+    r_min, r_max = reward_bounds(planner.rewards)
+    return MetricModel(mi=mi, mf=mf, shape=classes.shape, cell_size=cell_size, r_min=r_min,
+                       r_max=r_max, stations=stations, station_is_vertex=is_vertex,
                        station_path_index=nearest, state_dim=_state_dim(nav))
 
 
@@ -178,10 +177,10 @@ def _scalars(nav: NavigationParams, vehicle, planner: PlannerParams, collision: 
     speed = float(vehicle.speed_m_s)
     fine, cell_size = collision.fine, collision.cell_size
     scalars = np.zeros(MF_HEADER)
-    scalars[MF_R_GOAL], scalars[MF_R_MOVE] = planner.r_goal, planner.r_move
-    scalars[MF_R_LOC], scalars[MF_R_FAIL] = planner.r_localize, planner.r_fail
-    scalars[MF_FIX_OUTSIDE_NS] = float(planner.fix_outside_no_surface)
-    scalars[MF_NO_REPEAT_FIX] = float(planner.horizon == "steps")
+    scalars[MF_R_GOAL], scalars[MF_R_MOVE] = planner.rewards.r_goal, planner.rewards.r_move
+    scalars[MF_R_LOC], scalars[MF_R_FAIL] = planner.rewards.r_localize, planner.rewards.r_fail
+    scalars[MF_FIX_OUTSIDE_NS] = float(planner.rewards.fix_outside_no_surface)
+    scalars[MF_NO_REPEAT_FIX] = float(planner.search.horizon == "steps")
     scalars[MF_SIGMA_ALONG], scalars[MF_SIGMA_CROSS] = sigma_rates(nav)
     scalars[MF_RANDOM_WALK] = nav.random_walk_m_per_sqrt_m
     scalars[MF_SPEED], scalars[MF_INV_SPEED] = speed, 1.0 / speed
