@@ -145,16 +145,16 @@ def test_the_palette_covers_every_class():
 def test_the_model_takes_the_motion_probabilities_the_mission_file_takes(lanes_grid):
     """One tolerance for the sum: a sum off by 5e-7 (decimals to six places) passes both checks, 2e-6 neither."""
     from w2l_mission.params import ModelParams
-    from w2l_mission.problems.auv.grid import build_model
+    from w2l_mission.problems.auv.grid.builder import build_grid_model
 
     classes, path, direction = lanes_grid
     for excess, accepted in ((5e-7, True), (2e-6, False)):
         probs = {"p_move_ok": 0.94 + excess, "p_overshoot": 0.03, "p_undershoot": 0.03}
         if accepted:
             mission_from_dict({**REAL, "model": probs}, folder=Path("/tmp"))
-            build_model(classes, direction, tuple(path[-1]), ModelParams(**probs), default_params("cc-pomcp"))
+            build_grid_model(classes, direction, tuple(path[-1]), ModelParams(**probs), default_params("cc-pomcp"))
         else:
             with pytest.raises(W2LError, match="sum to 1"):
                 mission_from_dict({**REAL, "model": probs}, folder=Path("/tmp"))
             with pytest.raises(W2LError, match="sum to 1"):
-                build_model(classes, direction, tuple(path[-1]), ModelParams(**probs), default_params("cc-pomcp"))
+                build_grid_model(classes, direction, tuple(path[-1]), ModelParams(**probs), default_params("cc-pomcp"))
