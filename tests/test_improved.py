@@ -12,7 +12,8 @@ from w2l_mission.params import PAPER_CC_POMCP_OVERRIDES, ModelParams, PlannerPar
 from w2l_mission.problems.auv.grid import (
     LOCALIZE, MF_FIX_OUTSIDE_NS, MOVE, auv_legal, build_model, initial_state,
 )
-from w2l_mission.solver.planner import Decision, OnlinePlanner, check_planner_params
+from w2l_mission.solver.interface import Decision, Outcome
+from w2l_mission.solver.planner import OnlinePlanner, check_planner_params
 from w2l_mission.solver.search import seed_numba
 from w2l_mission.sim.run import run_once
 
@@ -145,22 +146,22 @@ def _decision(action, a_lo, a_hi, p_lo, qc):
 def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():
     problem = lane_corridor(PLUS).problem()
     planner = OnlinePlanner(problem, replace(PLUS, simulations=10))
-    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)   # the vehicle paid 0
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), Outcome(0.0, 0.0, 0.03))   # the vehicle paid 0
     assert planner.c_hat == pytest.approx((0.10 - 0.03) / 0.97)
     before = planner.c_hat
     d = _decision(MOVE, LOCALIZE, MOVE, 0.25, [0.3, 0.02])
-    planner.observe(d, 0.0, 0.01)
+    planner.observe(d, Outcome(0.0, 0.0, 0.01))
     assert planner.c_hat == pytest.approx((before - 0.75 * 0.01 - 0.25 * 0.02) / (1.0 * 0.75 * 0.99))
-    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0]), 0.0, 0.5)
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.5, 0.0]), Outcome(0.0, 0.0, 0.5))
     assert planner.c_hat == 0.0  # never below 0
     with pytest.raises(ValueError, match="expected cost"):
-        planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0)   # charged with what, then?
+        planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), Outcome(0.0, 0.0))   # charged with what, then?
 
 
 def test_paper_budget_ignores_the_expected_cost():
     m = lane_corridor(replace(PAPER, simulations=50), model=ModelParams())
     planner = OnlinePlanner(m.problem(), replace(PAPER, simulations=50))
-    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), 0.0, 0.03)
+    planner.observe(_decision(MOVE, MOVE, MOVE, 1.0, [0.05, 0.0]), Outcome(0.0, 0.0, 0.03))
     assert planner.c_hat == pytest.approx(0.10 / 0.9)
 
 

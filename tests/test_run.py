@@ -13,7 +13,7 @@ from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_SURFACE, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import PlannerParams, paper_params
-from w2l_mission.sim.run import run_once
+from w2l_mission.sim.run import RunOptions, run_once
 
 FAST = {"simulations": 300, "particles": 300}
 
@@ -25,7 +25,7 @@ def fast(planner, **changes):
 def test_record_is_complete_and_consistent(lanes_grid):
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="cc-pomcp", params=fast("cc-pomcp"), seed=3,
-                   keep_particles=True, name="mini")
+                   options=RunOptions(keep_particles=True, name="mini"))
     assert rec.outcome in ("goal", "failed", "timeout")
     assert (rec.failure_cause is None) == (rec.outcome != "failed")
     n = rec.steps
@@ -163,7 +163,7 @@ def test_gps_noise_run_keeps_dead_reckoning_on_the_fix(lanes_grid):
 
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="m3", params=fast("m3"), seed=2,
-                   model=ModelParams(gps_noise_m=1.0), keep_particles=True)
+                   model=ModelParams(gps_noise_m=1.0), options=RunOptions(keep_particles=True))
     assert rec.outcome in ("goal", "failed", "timeout") and rec.localizations >= 1
     for t, action in enumerate(rec.actions[:-1]):
         if action == "localize":

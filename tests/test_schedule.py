@@ -130,7 +130,7 @@ def test_a_run_flying_a_fixed_schedule_fails_as_the_schedules_simulator_says():
     schedule simulator's rule: on the corner channel, many seeded runs fail and surface as the simulator's
     executions do, within sampling error, and a run's fixes are the scheduled points when nothing goes wrong."""
     from w2l_mission.problems.auv.policies import SchedulePolicy
-    from w2l_mission.sim.run import run_model
+    from w2l_mission.sim.run import RunOptions, run_model
 
     grid, path, direction = corner_grid()
     params = paper_params("cc-pomcp")
@@ -144,7 +144,7 @@ def test_a_run_flying_a_fixed_schedule_fails_as_the_schedules_simulator_says():
     simulated = estimate_risk(auv, len(path), policy="s", schedule=schedule, runs=20000, seed=3, max_steps=60)
     lo, hi = clopper_pearson(failed, runs, level=0.999)
     assert lo <= simulated.p_fail <= hi, (failed / runs, simulated.p_fail)
-    nominal = run_model(auv, planner="schedule", params=params, seed=0, max_steps=60, nominal=True,
+    nominal = run_model(auv, planner="schedule", params=params, seed=0, max_steps=60, options=RunOptions(nominal=True),
                         policy=SchedulePolicy(schedule))
     fixed_at = [p for p, a in zip(nominal.progress, nominal.actions) if a == "localize"]
     assert fixed_at[:2] == schedule

@@ -12,7 +12,8 @@ from w2l_mission.geo.grid import LAND, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid import LOCALIZE, MOVE, STATE_DIM, build_model, initial_state
-from w2l_mission.solver.planner import Decision, OnlinePlanner, lambda_max
+from w2l_mission.solver.interface import Decision, Outcome
+from w2l_mission.solver.planner import OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
     LAMBDA_CONSTANT, LAMBDA_HARMONIC, _child_slot, borrowed, bracket_multiplier, child_table_size, draw_from_mixture,
     greedy_root_values, root_mixture, root_std_errs, seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
@@ -325,7 +326,7 @@ def test_planner_budget_update_uses_the_played_actions_probability_and_the_other
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
                  root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2))
     assert d.mixed and d.p_played == 0.75 and d.other == LOCALIZE
-    planner.observe(d, 0.0)
+    planner.observe(d, Outcome(0.0, 0.0))
     assert planner.c_hat == pytest.approx((0.1 - 0.25 * 0.02) / (0.9 * 0.75))
 
 
@@ -507,7 +508,7 @@ def test_lambda_is_carried_from_one_real_step_to_the_next():
     seed_numba(2)
     first = planner.decide(roots)
     assert first.lam > params.lambda_init   # the tight budget raised it
-    planner.observe(first, 0.0, 0.0)
+    planner.observe(first, Outcome(0.0, 0.0, 0.0))
     at_goal = np.tile(np.array([2, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
     second = planner.decide(at_goal)   # dead-reckoned at the goal: only a fix
     assert second.action == LOCALIZE and second.lam == first.lam
@@ -525,7 +526,7 @@ def test_the_papers_lambda_accumulates_across_real_steps():
     seed_numba(3)
     first = planner.decide(roots)
     assert abs(first.lam - 50.0) <= 0.3
-    planner.observe(first, 0.0)
+    planner.observe(first, Outcome(0.0, 0.0))
     second = planner.decide(roots)
     assert abs(second.lam - first.lam) <= 0.3
 

@@ -25,24 +25,49 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
 
 from w2l_mission.geo.grid import NO_SURFACE
-from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk
+from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk, simulator_of
 from w2l_mission.problems.auv import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
-from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, PROGRESS_T, SIM_STEP_T, STATE_DTYPE
+from w2l_mission.problems.auv.policies import fixes_passed, scheduled_action
+from w2l_mission.sim.record import step_limit
+from w2l_mission.solver.interface import SIMULATOR_T, STATE_DTYPE, entry_point
 
 # Leg passes use their own streams, apart from the plan's, so that adding the optimum changes no other number.
 LEG_STREAM = 2
 WITHIN, OVER, UNDECIDED = "within", "over", "undecided"
 DEFAULT_MAX_RUNS = 64_000   # 64 x the default --runs; on St. Thomas about 1 s of simulation
 
-_LEG_SIG = types.void(SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T, types.float64[:, ::1], types.int64[::1],
-                      types.int64[::1], types.boolean[::1], types.int64[::1], types.int64[::1], types.int64[::1],
-                      types.int64, types.int64, types.int64)
+
+
+class LegPass(NamedTuple):
+    """The settings of one call of `_leg_failures`, packed into one compiled record."""
+
+    max_steps: int
+    seed: int
+    stop_at: int     # the decision point where a run stops, to be flown on by a later call
+
+
+class Segment(NamedTuple):
+    """The settings of `_segment_failures`, packed into one compiled record."""
+
+    stop_after: int
+    max_steps: int
+    seed: int
+    surface_first: int   # 1: the runs start with the model's fix at their start (`_leg_start`)
+
+
+def _record_type(cls):
+    return types.NamedUniTuple(types.int64, len(cls._fields), cls)
+
+
+_LEG_SIG = types.void(SIMULATOR_T, types.float64[:, ::1], types.int64[::1], types.int64[::1], types.boolean[::1],
+                      types.int64[::1], types.int64[::1], types.int64[::1], _record_type(LegPass))
 # the first window of a bounded leg pass, in decision points past its start (`leg_risks`): about 3 km at the
 # default 100 m between decisions, where a small AUV's dead reckoning is some tens of metres off
 FIRST_WINDOW = 32
@@ -52,6 +77,10 @@ WINDOW_STEP = 16   # ... widened by this until the leg's risk saturates: at most
 LEG_SATURATION = 2.0
 # a start whose surfacing fails is drawn again at most this often (its failure is the previous leg's)
 _SURFACE_TRIES = 100
+# `find_optimum`: the most numbers of fixes it certifies in its search, and the trade-off curve's reach either
+# side of the optimum
+MAX_TRIES = 8
+CURVE_EXTRA = 3
 
 
 @njit(cache=True, nogil=True)
@@ -69,14 +98,15 @@ def _leg_start(sim_step, mi, mf, start, state, surface_first):
     return False
 
 
-_SETUP_SIG = types.void(SIM_STEP_T, PROGRESS_T, MI_T, MF_T, types.float64[:, ::1], types.float64[:, ::1],
-                        types.int64[::1], types.boolean[::1], types.int64, types.boolean)
+_SETUP_SIG = types.void(SIMULATOR_T, types.float64[:, ::1], types.float64[:, ::1], types.int64[::1],
+                        types.boolean[::1], types.int64, types.boolean)
 
 
 @njit(_SETUP_SIG, cache=True, nogil=True)
-def _leg_setup(sim_step, progress_of, mi, mf, starts, states, furthest, live, seed, surface_first):
+def _leg_setup(simulator, starts, states, furthest, live, seed, surface_first):
     """The executions of a leg pass at their start (`_leg_start`), with how far each has got; a run whose
     every surfacing there failed is not live (the leg before carries that failure)."""
+    sim_step, _legal, progress_of, mi, mf = simulator
     np.random.seed(seed)
     for run in range(starts.shape[0]):
         live[run] = _leg_start(sim_step, mi, mf, starts[run], states[run], surface_first)
@@ -84,15 +114,17 @@ def _leg_setup(sim_step, progress_of, mi, mf, starts, states, furthest, live, se
 
 
 @njit(_LEG_SIG, cache=True, nogil=True)
-def _leg_failures(sim_step, legal, progress_of, mi, mf, states, furthest, steps, live, travel, surfacing, ends,
-                  max_steps, seed, stop_at):
+def _leg_failures(simulator, states, furthest, steps, live, travel, surfacing, ends, settings):
     """The live executions of a leg pass flown on, never surfacing by choice, until each has failed, arrived,
-    used `max_steps`, or reached decision point `stop_at` (it stays live, to be flown on by a later call).
+    used `settings.max_steps`, or reached decision point `settings.stop_at` (it stays live, to be flown on by
+    a later call).
     Counted into `travel` (a difference array: a run that failed short of j + 1 counts from j + 1, so its
     running sum is how many fail before reaching j), `surfacing` (per j, how many would fail in a surfacing
     there: a copy of the state takes the fix) and `ends[0]` (how many fail before arriving at all). The counts
     are complete up to `stop_at` (all of them when no run stops there)."""
-    np.random.seed(seed)
+    sim_step, legal, progress_of, mi, mf = simulator
+    max_steps, stop_at = settings.max_steps, settings.stop_at
+    np.random.seed(settings.seed)
     n_points = surfacing.shape[0]
     probe = np.empty(states.shape[1], STATE_DTYPE)
     for run in range(states.shape[0]):
@@ -128,33 +160,29 @@ def _leg_failures(sim_step, legal, progress_of, mi, mf, states, furthest, steps,
                 break
 
 
-_SEGMENT_SIG = types.int64(SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T, types.float64[:, ::1], types.int64[::1],
-                           types.int64, types.int64, types.int64, types.boolean)
+_SEGMENT_SIG = types.int64(SIMULATOR_T, types.float64[:, ::1], types.int64[::1], _record_type(Segment))
 
 
 @njit(_SEGMENT_SIG, cache=True, nogil=True)
-def _segment_failures(sim_step, legal, progress_of, mi, mf, starts, schedule, stop_after, max_steps, seed,
-                      surface_first):
-    """How many of the executions from `starts` fail before they have taken the fix at `schedule[stop_after]`
-    (all of `schedule` and the arrival with stop_after >= len(schedule)), surfacing as the schedule's simulator
-    does (`plan.schedule`): where the dead-reckoned position reaches the next scheduled point, and where the
-    vehicle believes it has arrived but has not. `surface_first` as in `_leg_failures`."""
-    np.random.seed(seed)
+def _segment_failures(simulator, starts, schedule, segment):
+    """How many of the executions from `starts` fail before they have taken the fix at
+    `schedule[segment.stop_after]` (all of `schedule` and the arrival with stop_after >= len(schedule)),
+    surfacing as the schedule's simulator does (`plan.schedule`, with the policies' rules): where the
+    dead-reckoned position reaches the next scheduled point, and where the vehicle believes it has arrived but
+    has not."""
+    sim_step, legal, progress_of, mi, mf = simulator
+    stop_after, surface_first = segment.stop_after, segment.surface_first != 0
+    np.random.seed(segment.seed)
     failures = 0
-    n_sched = schedule.shape[0]
     state = np.empty(starts.shape[1], STATE_DTYPE)
     for run in range(starts.shape[0]):
         if not _leg_start(sim_step, mi, mf, starts[run], state, surface_first):
             continue   # the leg before carries it
         next_k = 0
         furthest = progress_of(state, mi, mf)
-        for _ in range(max_steps):
-            here = progress_of(state, mi, mf)
-            action = MOVE
-            if not (legal(state, mi, mf) >> MOVE) & 1:
-                action = LOCALIZE
-            elif next_k < n_sched and here >= schedule[next_k]:
-                action = LOCALIZE
+        for _ in range(segment.max_steps):
+            move_available = (legal(state, mi, mf) >> MOVE) & 1 == 1
+            action = scheduled_action(move_available, progress_of(state, mi, mf), schedule, next_k)
             _r, _c, _o, terminal, _why = sim_step(state, action, mi, mf)
             if state[STATUS] == FAILED:
                 failures += 1
@@ -162,13 +190,18 @@ def _segment_failures(sim_step, legal, progress_of, mi, mf, starts, schedule, st
             here = progress_of(state, mi, mf)
             furthest = max(furthest, here)
             if action == LOCALIZE:
-                while next_k < n_sched and schedule[next_k] <= furthest:
-                    next_k += 1
+                next_k = fixes_passed(schedule, next_k, furthest)
                 if next_k > stop_after:
                     break
             if terminal:
                 break
     return failures
+
+
+# past the dispatchers' type resolution, as `plan.schedule._simulate`
+_setup = entry_point(_leg_setup, _SETUP_SIG)
+_fly_leg = entry_point(_leg_failures, _LEG_SIG)
+_segment = entry_point(_segment_failures, _SEGMENT_SIG)
 
 
 @dataclass(frozen=True)
@@ -210,7 +243,8 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
     Each pass costs the distance its risk takes to saturate, not the rest of the route: the passes grow with
     the route, not with its square."""
     candidates = fix_candidates(scenario, auv, n_points)
-    max_steps = max_steps or 4 * int(n_points) + 50
+    max_steps = step_limit(n_points, max_steps)
+    simulator = simulator_of(auv)
     risk = np.full((n_points, n_points), np.nan)
     last = int(n_points) - 1
     reach: dict[int, int] = {}
@@ -225,14 +259,13 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
         travel, surfacing, ends = np.zeros(n_points + 1, np.int64), np.zeros(n_points, np.int64), np.zeros(1, np.int64)
         # each call seeds the compiled stream of its own thread (numba's is per thread): the same numbers
         # whatever the number of threads
-        _leg_setup(auv.sim_step, auv.progress, auv.mi, auv.mf, starts, states, furthest, live, pass_seed, i > 0)
+        _setup(simulator, starts, states, furthest, live, pass_seed, i > 0)
         window, stop, widening = FIRST_WINDOW if saturation < 1.0 else last, i, 0
         while True:
             stop = min(last, i + window)
             # a run reaching the last point still flies on to its arrival: no stop there
-            _leg_failures(auv.sim_step, auv.legal, auv.progress, auv.mi, auv.mf, states, furthest, steps, live,
-                          travel, surfacing, ends, int(max_steps), pass_seed + widening,
-                          int(stop) if stop < last else int(n_points))
+            settings = LegPass(int(max_steps), pass_seed + widening, int(stop) if stop < last else int(n_points))
+            _fly_leg(simulator, states, furthest, steps, live, travel, surfacing, ends, settings)
             if stop == last or travel[:stop + 1].sum() >= saturation * runs:
                 break
             window, widening = window + WINDOW_STEP, widening + 1
@@ -394,14 +427,14 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
     comparisons sharp, and the stretch makes each trial cost a few legs, not the route."""
     schedule = sorted(schedule)
     allowed = set(candidates)
-    max_steps = max_steps or 4 * int(n_points) + 50
+    max_steps = step_limit(n_points, max_steps)
     from_start = _start_states(auv, runs, seed)
+    simulator = simulator_of(auv)
 
     def failures(start: int, fixes: list[int], stop_after: int) -> int:
         starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start), STATE_DTYPE)
-        return int(_segment_failures(auv.sim_step, auv.legal, auv.progress, auv.mi, auv.mf, starts,
-                                     np.array(fixes, np.int64), int(stop_after), int(max_steps), int(seed),
-                                     start > 0))
+        segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0))
+        return int(_segment(simulator, starts, np.array(fixes, np.int64), segment))
 
     for _ in range(rounds):
         changed = False
@@ -431,12 +464,13 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
 
 
 def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_runs: int, seed: int,
-                 leg_runs: int = 2000, max_steps: int = 0, extra: int = 3, max_tries: int = 8) -> Optimum:
+                 leg_runs: int = 2000, max_steps: int = 0) -> Optimum:
     """The fewest fixes whose schedule certifies within c_hat. For a number of fixes k: the DP's schedule,
     refined on the full Monte-Carlo (`refine`), then certified. From one below the smallest k the DP
     estimates within the budget: down while it certifies, else up until one does (the DP's estimate is not the
-    verdict). The curve goes from `extra` fixes below the optimum to `extra` beyond it, and no planned fix,
-    each DP schedule verified once at `runs` executions, for the report's trade-off.
+    verdict), at most `MAX_TRIES` k. The curve goes from `CURVE_EXTRA` fixes below the optimum to as many
+    beyond it, and no planned fix, each DP schedule verified once at `runs` executions, for the report's
+    trade-off.
 
     The leg passes stop where a leg's risk reaches `LEG_SATURATION` times the budget (`leg_risks`): every k
     whose DP estimate is under that is the unbounded DP's; a curve row at or over it has `dp_exact` false and
@@ -457,36 +491,54 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
                       "runs": cert.risk.runs})
         return cert.verdict == WITHIN
 
+    def verify(k):
+        """The DP's schedule of k fixes, certified once at `runs` executions (a curve row)."""
+        return dp[k][0], certify(auv, n_points, dp[k][0], budget, policy=f"optimum ({k} fixes)", runs=runs,
+                                 max_runs=runs, seed=seed, max_steps=max_steps)
+
+    chosen = _fewest_within(dp, budget, attempt, tried)
+    curve = _tradeoff_curve(dp, chosen, tried, verified, verify, saturation)
+    return Optimum(schedule=None if chosen is None else verified[chosen][0],
+                   certified=None if chosen is None else verified[chosen][1], curve=curve, legs=legs, tried=tried)
+
+
+def _fewest_within(dp, budget: float, attempt, tried: list) -> int | None:
+    """The fewest fixes k whose `attempt(k)` certifies within the budget, searched from one below the DP's
+    first k within it: down while it certifies, else up until one does; None if none of those tried does."""
     chosen = None
     first = next((k for k, (_s, p) in enumerate(dp) if p <= budget), len(dp) - 1)
     k = max(first - 1, 0)
     if attempt(k):
         chosen = k
-        while k > 0 and len(tried) < max_tries and attempt(k - 1):
+        while k > 0 and len(tried) < MAX_TRIES and attempt(k - 1):
             k -= 1
             chosen = k
     else:
-        while k + 1 < len(dp) and len(tried) < max_tries:
+        while k + 1 < len(dp) and len(tried) < MAX_TRIES:
             k += 1
             if attempt(k):
                 chosen = k
                 break
+    return chosen
+
+
+def _tradeoff_curve(dp, chosen: int | None, tried: list, verified: dict, verify, saturation: float) -> list[dict]:
+    """The report's trade-off rows: no fix, and `CURVE_EXTRA` fixes either side of the optimum (or of the k
+    tried, without one); a k not yet certified is `verify`-ed once into `verified`."""
     near = [chosen] if chosen is not None else [t["fixes"] for t in tried]
-    top, bottom = min(max(near) + extra, len(dp) - 1), max(min(near) - extra, 0)
+    top, bottom = min(max(near) + CURVE_EXTRA, len(dp) - 1), max(min(near) - CURVE_EXTRA, 0)
     curve = []
     # each row is a Monte-Carlo of the whole route: a window round the optimum keeps them a fixed number
     for k in sorted({0, *range(bottom, top + 1)}):
         refined = k in verified
         if not refined:
-            verified[k] = (dp[k][0], certify(auv, n_points, dp[k][0], budget, policy=f"optimum ({k} fixes)",
-                                             runs=runs, max_runs=runs, seed=seed, max_steps=max_steps))
+            verified[k] = verify(k)
         schedule, cert = verified[k]
         r = cert.risk
         curve.append({"fixes": k, "schedule": schedule, "p_fail_dp": dp[k][1], "p_fail": r.p_fail,
                       "p_fail_ci95": list(r.p_fail_ci95), "runs": r.runs, "verdict": cert.verdict,
                       "refined": refined, "dp_exact": bool(dp[k][1] < saturation)})
-    return Optimum(schedule=None if chosen is None else verified[chosen][0],
-                   certified=None if chosen is None else verified[chosen][1], curve=curve, legs=legs, tried=tried)
+    return curve
 
 
 def estimated_success(legs: LegRisks, schedule) -> float:

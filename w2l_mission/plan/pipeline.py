@@ -24,7 +24,7 @@ from w2l_mission.plan.schedule import (
 from w2l_mission.problems.auv import build_auv_model, nearest_cells
 from w2l_mission.problems.auv.policies import SchedulePolicy
 from w2l_mission.sim.configs import OPTIMAL_PLANNER, scenario_params
-from w2l_mission.sim.run import RunRecord, default_max_steps, resolve_params, run_model
+from w2l_mission.sim.run import RunOptions, RunRecord, default_max_steps, resolve_params, run_model
 
 # Seeds of the plan's random streams, derived from the user's one seed so that each can be replayed.
 NOMINAL_STREAM, RISK_STREAM, OPTIMUM_STREAM, ONLINE_STREAM, PREDICTION_STREAM = 0, 1, 2, 3, 4
@@ -226,8 +226,9 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     if planner != OPTIMAL:
         t0 = time.perf_counter()
         record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
-                           keep_particles=keep_particles, name=scenario.name, max_steps=max_steps, nominal=True,
-                           progress=(lambda t, n: progress("nominal run", t, n)) if progress else None)
+                           max_steps=max_steps, options=RunOptions(
+                               nominal=True, keep_particles=keep_particles, name=scenario.name,
+                               progress=(lambda t, n: progress("nominal run", t, n)) if progress else None))
         timings["nominal_run_s"] = time.perf_counter() - t0
         if record.outcome != "goal":
             cause = f" ({record.failure_cause})" if record.failure_cause else ""

@@ -19,45 +19,61 @@ computed on the same transition as the planner's and the run's, whichever model 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
 from scipy.stats import beta
 
 from w2l_mission.problems.auv.layout import ACTIVE, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
-from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, PROGRESS_T, SIM_STEP_T, STATE_DTYPE
+from w2l_mission.problems.auv.policies import every_k_action, fixes_passed, scheduled_action
+from w2l_mission.sim.record import step_limit
+from w2l_mission.solver.interface import (
+    LEGAL_SIG, PROGRESS_SIG, SIM_STEP_SIG, SIMULATOR_T, STATE_DTYPE, entry_point, first_class,
+)
 
 # outcome codes of one simulated execution
 OUT_GOAL, OUT_FAILED, OUT_TIMEOUT = 0, 1, 2
 # policy kinds
 BY_WAYPOINT, EVERY_K_MOVES = 0, 1
 
+class FixedPolicy(NamedTuple):
+    """The settings of `_simulate_fixed_policy`, packed into one compiled record."""
+
+    kind: int        # BY_WAYPOINT or EVERY_K_MOVES
+    k: int           # the moves between fixes (EVERY_K_MOVES)
+    runs: int
+    max_steps: int
+    seed: int
+
+
 _SIMULATE_SIG = types.UniTuple(types.int64[::1], 5)(
-    SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T,
+    SIMULATOR_T,
     types.float64[:, ::1],                  # the start state of every run
-    types.int64[::1], types.int64, types.int64,   # schedule, kind, k
-    types.int64, types.int64, types.int64,  # runs, max_steps, seed
+    types.int64[::1],                       # the schedule (BY_WAYPOINT)
+    types.NamedUniTuple(types.int64, len(FixedPolicy._fields), FixedPolicy),
     types.float64[:, :, ::1],               # out: state slots 0-3 (true, dead-reckoned) of the first runs, by step
 )
 
 
 @njit(_SIMULATE_SIG, cache=True, nogil=True)
-def _simulate_fixed_policy(sim_step, legal, progress_of, mi, mf, starts, schedule, kind, k, n_runs, max_steps, seed,
-                           tracks):
-    """Simulate `n_runs` executions of a fixed policy on any AUV model; per run: outcome code, cause,
-    surfacings, furthest waypoint (station) index the dead-reckoned position reached (before failing, for a
-    failed run), and of those surfacings the arrival fixes (taken because move is unavailable: the vehicle
-    believes it has arrived but has not), which no schedule asks for. The first `tracks.shape[0]` runs also
-    leave their true and dead-reckoned positions in `tracks` (NaN after the run ends), for the review; the
-    draws do not depend on it."""
-    np.random.seed(seed)
+def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
+    """Simulate `policy.runs` executions of a fixed policy on any AUV model (`simulator`: its compiled
+    `sim_step`, `legal`, `progress` and parameter arrays); per run: outcome code, cause, surfacings, furthest
+    waypoint (station) index the dead-reckoned position reached (before failing, for a failed run), and of
+    those surfacings the arrival fixes (taken because move is unavailable: the vehicle believes it has
+    arrived but has not), which no schedule asks for. The first `tracks.shape[0]` runs also leave their true
+    and dead-reckoned positions in `tracks` (NaN after the run ends), for the review; the draws do not
+    depend on it. The rules are the policies' own (`problems.auv.policies`)."""
+    sim_step, legal, progress_of, mi, mf = simulator
+    n_runs = policy.runs
+    np.random.seed(policy.seed)
     outcome = np.full(n_runs, OUT_TIMEOUT, np.int64)
     cause = np.zeros(n_runs, np.int64)
     surfacings = np.zeros(n_runs, np.int64)
     progress = np.zeros(n_runs, np.int64)
     arrival = np.zeros(n_runs, np.int64)
     state = np.empty(starts.shape[1], STATE_DTYPE)
-    n_sched = schedule.shape[0]
     for run in range(n_runs):
         state[:] = starts[run]
         next_k = 0           # the next scheduled waypoint (index into `schedule`)
@@ -67,17 +83,14 @@ def _simulate_fixed_policy(sim_step, legal, progress_of, mi, mf, starts, schedul
         if traced:
             tracks[run, :, :] = np.nan
             tracks[run, 0, :] = state[:4]
-        for step in range(max_steps):
-            here = progress_of(state, mi, mf)
-            action = MOVE
-            if not (legal(state, mi, mf) >> MOVE) & 1:
-                action = LOCALIZE
+        for step in range(policy.max_steps):
+            move_available = (legal(state, mi, mf) >> MOVE) & 1 == 1
+            if policy.kind == BY_WAYPOINT:
+                action = scheduled_action(move_available, progress_of(state, mi, mf), schedule, next_k)
+            else:
+                action = every_k_action(move_available, moves_since_fix, policy.k)
+            if not move_available:
                 arrival[run] += 1
-            elif kind == BY_WAYPOINT:
-                if next_k < n_sched and here >= schedule[next_k]:
-                    action = LOCALIZE
-            elif moves_since_fix >= k:
-                action = LOCALIZE
             _r, _c, _o, terminal, why = sim_step(state, action, mi, mf)
             if traced and step + 1 < tracks.shape[1]:
                 tracks[run, step + 1, :] = state[:4]
@@ -85,9 +98,7 @@ def _simulate_fixed_policy(sim_step, legal, progress_of, mi, mf, starts, schedul
                 surfacings[run] += 1
                 moves_since_fix = 0
                 if state[STATUS] == ACTIVE:
-                    here = progress_of(state, mi, mf)
-                    while next_k < n_sched and schedule[next_k] <= max(here, furthest):
-                        next_k += 1
+                    next_k = fixes_passed(schedule, next_k, max(progress_of(state, mi, mf), furthest))
             else:
                 moves_since_fix += 1
             if state[STATUS] != FAILED:
@@ -100,6 +111,19 @@ def _simulate_fixed_policy(sim_step, legal, progress_of, mi, mf, starts, schedul
                 break
         progress[run] = max(furthest, 0)
     return outcome, cause, surfacings, progress, arrival
+
+
+# Called past the dispatcher's type resolution, which for a tuple holding functions costs more than a
+# certification's smaller simulations do (`solver.interface.entry_point`): the arguments must have exactly
+# the signature's types.
+_simulate = entry_point(_simulate_fixed_policy, _SIMULATE_SIG)
+
+
+def simulator_of(auv) -> tuple:
+    """What the schedule's simulators fly of a built AUV model (`solver.interface.SIMULATOR_T`), the functions
+    as first-class values."""
+    return (first_class(auv.sim_step, SIM_STEP_SIG), first_class(auv.legal, LEGAL_SIG),
+            first_class(auv.progress, PROGRESS_SIG), auv.mi, auv.mf)
 
 
 def clopper_pearson(failures: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -149,11 +173,10 @@ def estimate_risk(auv, n_points: int, *, policy: str, schedule=None, every_k: in
         raise ValueError(f"runs must be >= 1, got {runs}")
     kind = EVERY_K_MOVES if every_k > 0 else BY_WAYPOINT
     schedule_arr = np.array(sorted(schedule or []), np.int64)
-    max_steps = max_steps or 4 * int(n_points) + 50   # as `sim.run.default_max_steps`
     starts = _start_states(auv, runs, seed)
-    outcome, cause, surfacings, progress, arrival = _simulate_fixed_policy(
-        auv.sim_step, auv.legal, auv.progress, auv.mi, auv.mf, starts, schedule_arr, kind, int(every_k), int(runs),
-        int(max_steps), int(seed), np.zeros((0, 1, 4)))
+    settings = FixedPolicy(kind, int(every_k), int(runs), step_limit(n_points, max_steps), int(seed))
+    outcome, cause, surfacings, progress, arrival = _simulate(simulator_of(auv), starts, schedule_arr, settings,
+                                                              np.zeros((0, 1, 4)))
     failed = outcome == OUT_FAILED
     n_fail = int(failed.sum())
     by_cause = {name: int(np.count_nonzero(failed & (cause == code)))
@@ -188,12 +211,12 @@ def sample_executions(auv, n_points: int, schedule, *, runs: int, seed: int, max
     """Some executions of the schedule from the same seeded draws as `estimate_risk` (its first `runs`), the
     failing ones first: what can go wrong, and what usually happens."""
     schedule_arr = np.array(sorted(schedule or []), np.int64)
-    max_steps = max_steps or 4 * int(n_points) + 50
+    max_steps = step_limit(n_points, max_steps)
     starts = _start_states(auv, runs, seed)
     tracks = np.empty((runs, max_steps + 1, 4))
-    outcome, cause, _surfacings, _progress, _arrival = _simulate_fixed_policy(
-        auv.sim_step, auv.legal, auv.progress, auv.mi, auv.mf, starts, schedule_arr, BY_WAYPOINT, 0, int(runs),
-        int(max_steps), int(seed), tracks)
+    settings = FixedPolicy(BY_WAYPOINT, 0, int(runs), max_steps, int(seed))
+    outcome, cause, _surfacings, _progress, _arrival = _simulate(simulator_of(auv), starts, schedule_arr, settings,
+                                                                 tracks)
     failed = list(np.flatnonzero(outcome == OUT_FAILED)[:failing])
     others = list(np.flatnonzero(outcome != OUT_FAILED)[:succeeding])
     names = {OUT_GOAL: "goal", OUT_FAILED: "failed", OUT_TIMEOUT: "timeout"}

@@ -303,7 +303,8 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
     planner charges the leg's expected cost c_t instead)."""
     from dataclasses import replace
 
-    from w2l_mission.solver.planner import Decision, OnlinePlanner
+    from w2l_mission.solver.interface import Decision, Outcome
+    from w2l_mission.solver.planner import OnlinePlanner
 
     problem = reference_problem(cmdp)
 
@@ -312,7 +313,7 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
                             np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n))
-        planner.observe(decision, 0.0, c_t)
+        planner.observe(decision, Outcome(0.0, 0.0, c_t))
         return planner.c_hat
 
     return carry
@@ -382,7 +383,9 @@ def run_episodes(params, episodes: int, seed: int, particles: int = 2000,
                  cmdp: ReferenceCMDP | None = None) -> EpisodeStats:
     """Seeded runs of `OnlinePlanner(reference_problem(cmdp), params)`: a fresh planner per run (lambda and the
     budget start from params), at each real step `decide` from `particles` copies of the true state (fully
-    observed), the true leg drawn from numpy's stream `seed`, then `observe(decision, cost, C(b, a))`."""
+    observed), the true leg drawn from numpy's stream `seed`, then `observe(decision, outcome)` with the leg's
+    cost and C(b, a)."""
+    from w2l_mission.solver.interface import Outcome
     from w2l_mission.solver.planner import OnlinePlanner
     from w2l_mission.solver.search import seed_numba
 
@@ -400,7 +403,7 @@ def run_episodes(params, episodes: int, seed: int, particles: int = 2000,
             d = planner.decide(np.tile(state, (particles, 1)))
             q = cmdp.q[pos, d.action]   # C(b, a): the state is observed, so the leg's failure probability
             r, c, _, terminal = transition(state, d.action, rng.random(), problem.mi, problem.mf)
-            planner.observe(d, c, q)
+            planner.observe(d, Outcome(r, c, q, terminal))
             returns[e] += r
             costs[e] += c
             rows.append((t, pos, d.action, d.mixed, d.p_lo, d.lam, d.c_hat))

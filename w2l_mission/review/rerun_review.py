@@ -53,6 +53,7 @@ from w2l_mission.errors import W2LError, input_error
 from w2l_mission.geo.grid import CLASS_NAMES, GridMap
 from w2l_mission.geo.rasterize import CLASS_COLOURS
 from w2l_mission.sim.metrics import THRESHOLD_PCT
+from w2l_mission.sim.record import RunRecord
 from w2l_mission.outputs import write_bytes_atomic
 
 TIMELINE = "step"
@@ -78,7 +79,7 @@ ARRIVED_TRACK_COLOR = (40, 170, 90)   # one that arrived
 
 @dataclass(frozen=True)
 class _Run:
-    """A `sim.run.RunRecord` as arrays, lengths checked. T steps; cell arrays and particle frames T + 1."""
+    """A `sim.record.RunRecord` as arrays, lengths checked. T steps; cell arrays and particle frames T + 1."""
 
     actions: list[str]           # T: "move" | "localize"
     true_cells: np.ndarray       # (T + 1, 2) int64: row t the state before step t, the last the final state
@@ -97,27 +98,26 @@ class _Run:
         return len(self.actions)
 
 
-def _as_run(record, cell_size: float = 1.0) -> _Run:
-    """Read the fields of a `w2l_mission.sim.run.RunRecord` (not imported: it pulls in the compiled planner).
+def _as_run(record: RunRecord, cell_size: float = 1.0) -> _Run:
+    """A `RunRecord`'s fields as arrays, their lengths checked.
 
     Positions are (row, col) cell coordinates, fractional for the metric model (from its positions in
     metres), so that a track is drawn where the vehicle was, not at the centre of its cell."""
     actions = [str(a) for a in record.actions]
     n = len(actions)
-    metric = getattr(record, "model", "paper-grid") == "metric"
+    metric = record.model == "metric"
 
-    def cells(name):
+    def cells(name, values, metres):
         if metric:
-            metres = {"true_cells": "true_m", "dr_cells": "dr_m"}[name]
-            arr = np.asarray(getattr(record, metres), dtype=np.float64).reshape(-1, 2) / cell_size - 0.5
+            arr = np.asarray(metres, dtype=np.float64).reshape(-1, 2) / cell_size - 0.5
         else:
-            arr = np.asarray(getattr(record, name), dtype=np.float64).reshape(-1, 2)
+            arr = np.asarray(values, dtype=np.float64).reshape(-1, 2)
         if len(arr) != n + 1:
             raise ValueError(f"run record: {name} has {len(arr)} rows; {n} steps need {n + 1}")
         return arr
 
-    def series(name):
-        arr = np.asarray(getattr(record, name), dtype=np.float64).reshape(-1)
+    def series(name, values):
+        arr = np.asarray(values, dtype=np.float64).reshape(-1)
         if len(arr) != n:
             raise ValueError(f"run record: {name} has {len(arr)} values for {n} steps")
         return arr
@@ -127,10 +127,11 @@ def _as_run(record, cell_size: float = 1.0) -> _Run:
         particles = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in particles]
         if len(particles) != n + 1:
             raise ValueError(f"run record: particles has {len(particles)} frames; {n} steps need {n + 1}")
-    return _Run(actions=actions, true_cells=cells("true_cells"), dr_cells=cells("dr_cells"),
-                failed_fraction=series("failed_fraction"), lam=series("lam"), c_hat=series("c_hat"),
-                planning_time_s=series("planning_time_s"), particles=particles,
-                deprived={int(t) for t in record.deprived_steps}, outcome=str(record.outcome),
+    return _Run(actions=actions, true_cells=cells("true_cells", record.true_cells, record.true_m),
+                dr_cells=cells("dr_cells", record.dr_cells, record.dr_m),
+                failed_fraction=series("failed_fraction", record.failed_fraction), lam=series("lam", record.lam),
+                c_hat=series("c_hat", record.c_hat), planning_time_s=series("planning_time_s", record.planning_time_s),
+                particles=particles, deprived={int(t) for t in record.deprived_steps}, outcome=str(record.outcome),
                 cause=record.failure_cause)
 
 
@@ -169,7 +170,7 @@ def cells_lat_lon(grid: GridMap, cells: np.ndarray) -> np.ndarray:
 def write_review(
     path: str | Path,
     scenario_or_grid_and_path,
-    record=None,
+    record: RunRecord | None = None,
     *,
     schedule: Sequence[int] | None = None,
     application_id: str = "w2l-mission",
@@ -181,7 +182,7 @@ def write_review(
     """Write a Rerun recording of a run to `path` (.rrd) and return `path`.
 
     `scenario_or_grid_and_path`: a `Scenario` or a `(GridMap, (N, 2) path)` pair. `record`: a
-    `sim.run.RunRecord` (None: the map, path and schedule alone, e.g. for a plan). `schedule`: waypoint
+    `sim.record.RunRecord` (None: the map, path and schedule alone, e.g. for a plan). `schedule`: waypoint
     indices into the path where the vehicle is planned to surface, labelled fix 1, 2, ... in order as in the
     report and plan.png. `threshold_pct`: the line drawn with the cumulative collision %; default 100 * the
     first step's c_hat, or 10 % where that is not finite. `executions`: simulated executions of the schedule
@@ -204,7 +205,7 @@ def write_review(
     # recording, and tests writing several files must not see each other's data.
     # The recording's id is a name, not a random draw: the same plan gives the same id (uuid5 of the name).
     if recording_id is None:
-        recording_id = f"{name or 'review'}/seed-{getattr(record, 'seed', None)}"
+        recording_id = f"{name or 'review'}/seed-{None if record is None else record.seed}"
     rec = rr.RecordingStream(application_id, recording_id=uuid.uuid5(uuid.NAMESPACE_URL, f"w2l:{recording_id}"))
     # No wall-clock `log_time`/`log_tick` timelines: the only time axis is the run's step.
     rec.set_log_time_enabled(False)

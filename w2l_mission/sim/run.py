@@ -1,8 +1,14 @@
-"""One run: the paper's Algorithm 1 (docs/DESIGN.md §4).
+"""One run: the paper's Algorithm 1 (docs/DESIGN.md, "One run").
 
-While not terminal: the high-level planner picks move or localize from the belief; move: the LLP's command
-from the direction field, the true vehicle moves (its own random stream), the belief is propagated; localize:
-the fix, the belief and the dead-reckoned cell reset to it. Every step is recorded in a `RunRecord`.
+While not terminal: the policy (the online planner, a static baseline or a fixed schedule, all behind the
+protocol of `solver.interface.Policy`) decides from the belief and what the vehicle knows of itself; the
+planner's model moves the belief (move) or resets it to the fix (localize); the true vehicle takes the step
+with its own random stream. Every step is recorded in a `RunRecord` (`sim.record`).
+
+The planner's model and the true vehicle are two arguments, as pomdp_py's Agent and Environment: the belief,
+the policy's view of the vehicle and its commands come from the model, the steps, the track and the outcome
+from the vehicle. By default they are the same object. They must be models of one kind (one state layout),
+since the model reads the vehicle's state.
 
 Random streams: the seed is split by numpy's SeedSequence into one stream for compiled code (the planner's
 simulations and the particle filter, via numba's generator) and one for the true vehicle (a numpy
@@ -12,81 +18,38 @@ two planners given the same seed face the same sequence of motion noise (common 
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from w2l_mission.errors import check_whole, input_error
-from w2l_mission.outputs import to_json_value
-from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, STATIC_PLANNERS, ModelParams, PlannerParams, default_params
+from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, ModelParams, PlannerParams, default_params
 from w2l_mission.problems.auv.layout import ACTION_NAMES, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
-from w2l_mission.problems.auv.policies import StaticPlanner
-from w2l_mission.solver.interface import STATE_DTYPE
+from w2l_mission.problems.auv.policies import StaticPlanner, view_of
+from w2l_mission.sim.record import RunRecord, step_limit
+from w2l_mission.solver.interface import STATE_DTYPE, Outcome, Policy
 from w2l_mission.solver.planner import OnlinePlanner, check_planner_params
 from w2l_mission.solver.search import seed_numba
 
 
-@dataclass
-class RunRecord:
-    """Everything about one run. Cell arrays have steps + 1 rows: row t is the state before step t, the last
-    row the final state; per-step lists have `steps` entries."""
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run is flown and recorded, apart from who decides and on what model."""
 
-    planner: str
-    seed: int
-    scenario: str
-    outcome: str                       # "goal" | "failed" | "timeout"
-    failure_cause: str | None          # "grounding" | "left-map" | "no-surface" | None
-    steps: int
-    localizations: int
-    cumulative_collision_pct: float    # 100 * sum over steps of the failed-particle fraction
-    total_return: float                # sum of rewards
-    discounted_return: float           # sum of gamma^t r_t with the planner's gamma
-    start: tuple[int, int]
-    goal: tuple[int, int]
-    actions: list[str] = field(default_factory=list)             # "move" | "localize"
-    commands: list[int] = field(default_factory=list)            # a move's command (paper-grid) or target
-                                                                 # station (metric); -1 for localize
-    true_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
-    dr_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
-    # positions in metres from the grid's north-west corner (row direction, col direction); cell centres
-    # for the paper-grid model
-    true_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    dr_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    model: str = "paper-grid"
-    search_depth: int = 0              # the online planner's horizon (its depth or the route's, docs/DESIGN.md §3)
-    progress: list[int] = field(default_factory=list)           # waypoint / station index before each step
-    failed_fraction: list[float] = field(default_factory=list)   # of the belief's particles, at that step
-    lam: list[float] = field(default_factory=list)               # lambda after the step's search
-    c_hat: list[float] = field(default_factory=list)             # the budget the step was planned under
-    rewards: list[float] = field(default_factory=list)
-    planning_time_s: list[float] = field(default_factory=list)
-    p_lo: list[float] = field(default_factory=list)              # root mixture weight of a_lo (1 = no mix)
-    deprived_steps: list[int] = field(default_factory=list)      # steps where no particle survived
-    particles: list[np.ndarray] | None = None                    # (N, 2) belief before each step + final,
-                                                                 # (row, col) cell coordinates, float32
-
-    @property
-    def predicted_risk(self) -> float:
-        """The belief's probability of failing before the end of the run: 1 - prod(1 - failed fraction)."""
-        return 1.0 - float(np.prod(1.0 - np.asarray(self.failed_fraction, float))) if self.failed_fraction else 0.0
-
-    @property
-    def localize_cells(self) -> np.ndarray:
-        """The true cells where the vehicle surfaced."""
-        idx = [t for t, a in enumerate(self.actions) if a == "localize"]
-        return self.true_cells[idx] if idx else np.zeros((0, 2), np.int64)
-
-    def to_json(self) -> dict:
-        """A dict of plain Python values (json.dumps-able; inf/nan become None)."""
-        return to_json_value(asdict(self))
+    # the true vehicle without noise (every move goes as commanded, every draw of its errors is its mean)
+    # while the planner still plans under the noisy model: the run that turns a planner into a fixed
+    # surfacing schedule (docs/DESIGN.md, "The schedule, its risk and the mission files")
+    nominal: bool = False
+    keep_particles: bool = False                       # the belief before every step, for the review
+    name: str = ""                                     # the scenario's, for the record
+    progress: Callable[[int, int], None] | None = None   # called with (steps done, step limit) after a step
 
 
 def default_max_steps(decision_points: int, model: ModelParams) -> int:
-    """A bound on a run that goes round in circles: 4 x the decision points on the route + 50."""
-    return int(model.max_steps) if model.max_steps > 0 else 4 * int(decision_points) + 50
+    """A run's step limit: the mission's `model.max_steps`, else `sim.record.step_limit`'s bound."""
+    return step_limit(decision_points, int(model.max_steps))
 
 
 def resolve_params(planner: str, params: PlannerParams | None, source: str = "planner") -> PlannerParams:
@@ -97,10 +60,16 @@ def resolve_params(planner: str, params: PlannerParams | None, source: str = "pl
     return check_planner_params(params, source)
 
 
+def named_policy(planner: str, params: PlannerParams, model) -> Policy:
+    """The policy a planner's name stands for, on the planner's `model`."""
+    if planner in ONLINE_PLANNERS:
+        return OnlinePlanner(model.problem(), params)
+    return StaticPlanner(planner)
+
+
 def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, planner: str = "cc-pomcp",
              params: PlannerParams | None = None, model: ModelParams | None = None, seed: int = 0,
-             keep_particles: bool = False, cell_size: float = 1.0, name: str = "",
-             max_steps: int | None = None, nominal: bool = False, progress=None) -> RunRecord:
+             cell_size: float = 1.0, max_steps: int | None = None, options: RunOptions = RunOptions()) -> RunRecord:
     """Simulate one run of `planner` along `path` (start = path[0], goal = path[-1]) on the grid `classes`
     with the LLP's `direction` field, under the paper-grid model (`run_model` for any model)."""
     from w2l_mission.problems.auv import with_route_horizon
@@ -114,107 +83,135 @@ def run_once(classes: np.ndarray, path: np.ndarray, direction: np.ndarray, *, pl
     auv = with_route_horizon(build_model(classes, direction, path[-1], model, params, cell_size, path=path),
                              classes, 1.0)
     limit = default_max_steps(len(path), model) if max_steps is None else int(max_steps)
-    return run_model(auv, planner=planner, params=params, seed=seed, keep_particles=keep_particles,
-                     name=name, max_steps=limit, nominal=nominal, progress=progress)
+    return run_model(auv, planner=planner, params=params, seed=seed, max_steps=limit, options=options)
 
 
-def run_model(auv, *, planner: str, params: PlannerParams, seed: int, max_steps: int, keep_particles: bool = False,
-              name: str = "", nominal: bool = False, progress=None, policy=None) -> RunRecord:
-    """One run of `planner` on a built AUV model (`w2l_mission.problems.auv`).
+@dataclass
+class _Flight:
+    """A run in progress: the planner's side (model, policy, belief) and the true vehicle's (state, stream)."""
 
-    `nominal=True` runs the true vehicle without noise (every move goes as commanded, every draw of the
-    vehicle's errors is its mean) while the planner still plans under the noisy model: the run that turns a
-    planner into a fixed surfacing schedule (docs/DESIGN.md §7). `progress(step, limit)` is called after every step.
-    `policy` (a `problems.auv.policies` policy, e.g. a `SchedulePolicy`) replaces the named static planner."""
+    model: object                    # the planner's model: belief, commands, the policy's view
+    vehicle: object                  # the true vehicle: steps, track, outcome
+    policy: Policy
+    belief: np.ndarray               # the particle filter's array, as the model keeps it
+    roots: np.ndarray                # the belief as the model's states, (N, state_dim), refilled every step
+    state: np.ndarray                # the true vehicle's state
+    rng: np.random.Generator         # the true vehicle's stream
+    nominal_draws: np.ndarray | None
+    gamma: float
+    record: RunRecord
+    discount: float = 1.0
+    track: dict = field(default_factory=lambda: {"true_cells": [], "dr_cells": [], "true_m": [], "dr_m": []})
+
+
+def run_model(model, *, planner: str, params: PlannerParams, seed: int, max_steps: int, policy: Policy | None = None,
+              vehicle=None, options: RunOptions = RunOptions()) -> RunRecord:
+    """One run of `planner` (or of `policy`, which replaces the named planner, e.g. a `SchedulePolicy`) with
+    the planner's `model` (a built AUV model, `w2l_mission.problems.auv`) and the true `vehicle` (another
+    model of the same kind; None: `model` itself), at most `max_steps` steps."""
+    flight = _take_off(model, model if vehicle is None else vehicle, planner, params, seed, policy, options)
+    for t in range(max_steps):
+        terminal = _step(flight, t, options)
+        if options.progress is not None:
+            options.progress(t + 1, max_steps)
+        if terminal:
+            break
+    return _land(flight, options)
+
+
+def _take_off(model, vehicle, planner: str, params: PlannerParams, seed: int, policy: Policy | None,
+              options: RunOptions) -> _Flight:
+    """The streams seeded, the policy made, the belief and the vehicle at the start, the record opened."""
     check_whole(seed, "run", 0, field="seed")
     planner_seq, vehicle_seq = np.random.SeedSequence(int(seed)).spawn(2)
     seed_numba(int(planner_seq.generate_state(1)[0]))
-    vehicle_rng = np.random.default_rng(vehicle_seq)
-    nominal_draws = auv.nominal_draws() if nominal else None
-
-    online = policy is None and planner in ONLINE_PLANNERS
-    hlp = OnlinePlanner(auv.problem(), params) if online else policy or StaticPlanner(planner)
+    rng = np.random.default_rng(vehicle_seq)
+    nominal_draws = vehicle.nominal_draws() if options.nominal else None
+    policy = named_policy(planner, params, model) if policy is None else policy
     n = int(params.particles)
-    belief = auv.initial_belief(n)
-    roots = np.empty((n, auv.state_dim), STATE_DTYPE)
-    state = auv.initial_state(None if nominal else vehicle_rng)
-    progress_of = auv.progress
+    belief = model.initial_belief(n)
+    roots = np.empty((n, model.state_dim), STATE_DTYPE)
+    state = vehicle.initial_state(None if options.nominal else rng)
+    record = RunRecord(planner=planner, seed=int(seed), scenario=options.name, outcome="timeout",
+                       failure_cause=None, steps=0, localizations=0, cumulative_collision_pct=0.0, total_return=0.0,
+                       discounted_return=0.0, start=vehicle.start_cell, goal=vehicle.goal_cell, model=vehicle.kind,
+                       search_depth=int(policy.depth), particles=[] if options.keep_particles else None)
+    flight = _Flight(model, vehicle, policy, belief, roots, state, rng, nominal_draws, float(params.gamma), record)
+    _track(flight)
+    return flight
 
-    true_cell, dr_cell = auv.cells(state)
-    rec = RunRecord(planner=planner, seed=int(seed), scenario=name, outcome="timeout", failure_cause=None,
-                    steps=0, localizations=0, cumulative_collision_pct=0.0, total_return=0.0,
-                    discounted_return=0.0, start=auv.start_cell, goal=auv.goal_cell, model=auv.kind,
-                    search_depth=hlp.depth if online else 0,
-                    particles=[] if keep_particles else None)
-    true_cells, dr_cells = [true_cell], [dr_cell]
-    position, dead_reckoned = auv.positions_m(state)
-    true_m, dr_m = [position], [dead_reckoned]
-    discount = 1.0
-    for t in range(max_steps):
-        if keep_particles:
-            rec.particles.append(auv.belief_cells(belief))
-        rec.progress.append(int(progress_of(state, auv.mi, auv.mf)))
-        budget = hlp.c_hat if online else math.nan
-        t0 = time.perf_counter()
-        if online:
-            auv.root_states(belief, state, roots)
-            decision = hlp.decide(roots)
-            action = decision.action
-        else:
-            action = hlp.decide(auv.can_move(state), rec.progress[-1])
-        planning = time.perf_counter() - t0
 
-        command = -1
-        if action == MOVE:
-            command = auv.command(state)
-            failed, _reached, deprived = auv.belief_move(belief, state)
-            fraction = failed / n
-            if deprived:
-                rec.deprived_steps.append(t)
-        else:
-            fraction = auv.fix_risk(belief, state)
-        draws = auv.draws(vehicle_rng)
-        if nominal:
-            draws = nominal_draws
-        reward, cost, _obs, terminal, cause = auv.true_step(state, action, draws)
-        if action == LOCALIZE and not terminal:
-            auv.belief_fix(belief, state)
-        if online:
-            hlp.observe(decision, cost, fraction)   # the belief's failed fraction is C(b, a)
-        else:
-            hlp.observe(action, int(progress_of(state, auv.mi, auv.mf)), bool(state[STATUS] != FAILED))
+def _step(f: _Flight, t: int, options: RunOptions) -> bool:
+    """Step t: the policy decides, the belief follows the action, the true vehicle takes it; True when the
+    run has ended."""
+    rec, model = f.record, f.model
+    view = view_of(model, f.state)
+    if options.keep_particles:
+        rec.particles.append(model.belief_cells(f.belief))
+    rec.progress.append(view.progress)
+    t0 = time.perf_counter()
+    model.root_states(f.belief, view.state, f.roots)
+    decision = f.policy.decide(f.roots, view)
+    planning = time.perf_counter() - t0
+    action, command = decision.action, -1
+    if action == MOVE:
+        command = model.command(view.state)
+        failed, _reached, deprived = model.belief_move(f.belief, view.state)
+        fraction = failed / f.belief.shape[0]
+        if deprived:
+            rec.deprived_steps.append(t)
+    else:
+        fraction = model.fix_risk(f.belief, view.state)
+    draws = f.vehicle.draws(f.rng)   # drawn even for a nominal run: the stream stays the noisy run's
+    if f.nominal_draws is not None:
+        draws = f.nominal_draws
+    reward, cost, _obs, terminal, cause = f.vehicle.true_step(f.state, action, draws)
+    after = view_of(model, f.state)
+    if action == LOCALIZE and not terminal:
+        model.belief_fix(f.belief, after.state)
+    # the belief's failed fraction is C(b, a), the step's expected cost
+    f.policy.observe(decision, Outcome(float(reward), float(cost), float(fraction), bool(terminal), after))
+    _record_step(f, decision, command, float(fraction), float(reward), planning)
+    if terminal:
+        rec.outcome = "goal" if f.state[STATUS] == GOAL else "failed"
+        rec.failure_cause = CAUSE_NAMES[int(cause)] if f.state[STATUS] == FAILED else None
+    return bool(terminal)
 
-        rec.actions.append(ACTION_NAMES[action])
-        rec.commands.append(command)
-        rec.failed_fraction.append(float(fraction))
-        rec.lam.append(float(decision.lam) if online else 0.0)
-        rec.c_hat.append(float(budget))
-        rec.p_lo.append(float(decision.p_lo) if online else 1.0)
-        rec.rewards.append(float(reward))
-        rec.planning_time_s.append(planning)
-        rec.total_return += float(reward)
-        rec.discounted_return += discount * float(reward)
-        discount *= float(params.gamma)
-        rec.localizations += int(action == LOCALIZE)
-        rec.steps = t + 1
-        true_cell, dr_cell = auv.cells(state)
-        true_cells.append(true_cell)
-        dr_cells.append(dr_cell)
-        position, dead_reckoned = auv.positions_m(state)
-        true_m.append(position)
-        dr_m.append(dead_reckoned)
-        if progress is not None:
-            progress(t + 1, max_steps)
-        if terminal:
-            rec.outcome = "goal" if state[STATUS] == GOAL else "failed"
-            rec.failure_cause = CAUSE_NAMES[int(cause)] if state[STATUS] == FAILED else None
-            break
-    if keep_particles:
-        rec.particles.append(auv.belief_cells(belief))
-    rec.true_cells = np.array(true_cells, dtype=np.int64)
-    rec.dr_cells = np.array(dr_cells, dtype=np.int64)
-    rec.true_m = np.array(true_m, dtype=np.float64)
-    rec.dr_m = np.array(dr_m, dtype=np.float64)
+
+def _record_step(f: _Flight, decision, command: int, fraction: float, reward: float, planning: float) -> None:
+    rec = f.record
+    rec.actions.append(ACTION_NAMES[decision.action])
+    rec.commands.append(command)
+    rec.failed_fraction.append(fraction)
+    rec.lam.append(float(decision.lam))
+    rec.c_hat.append(float(decision.c_hat))
+    rec.p_lo.append(float(decision.p_lo))
+    rec.rewards.append(reward)
+    rec.planning_time_s.append(planning)
+    rec.total_return += reward
+    rec.discounted_return += f.discount * reward
+    f.discount *= f.gamma
+    rec.localizations += int(decision.action == LOCALIZE)
+    rec.steps += 1
+    _track(f)
+
+
+def _track(f: _Flight) -> None:
+    """The true vehicle's cells and positions now (true and dead-reckoned)."""
+    (true_cell, dr_cell), (true_m, dr_m) = f.vehicle.cells(f.state), f.vehicle.positions_m(f.state)
+    for name, value in (("true_cells", true_cell), ("dr_cells", dr_cell), ("true_m", true_m), ("dr_m", dr_m)):
+        f.track[name].append(value)
+
+
+def _land(f: _Flight, options: RunOptions) -> RunRecord:
+    """The record closed: the final belief, the track as arrays, the cumulative collision."""
+    rec = f.record
+    if options.keep_particles:
+        rec.particles.append(f.model.belief_cells(f.belief))
+    rec.true_cells = np.array(f.track["true_cells"], dtype=np.int64)
+    rec.dr_cells = np.array(f.track["dr_cells"], dtype=np.int64)
+    rec.true_m = np.array(f.track["true_m"], dtype=np.float64)
+    rec.dr_m = np.array(f.track["dr_m"], dtype=np.float64)
     rec.cumulative_collision_pct = 100.0 * float(np.sum(rec.failed_fraction))
     return rec
 
@@ -233,8 +230,10 @@ def run_scenario(scenario, planner: str = "cc-pomcp", seed: int = 0, params: Pla
     auv = build_auv_model(scenario, params)
     model = getattr(scenario, "model", None) or ModelParams()
     limit = default_max_steps(auv.n_points, model) if max_steps is None else int(max_steps)
-    return run_model(auv, planner=planner, params=params, seed=seed, keep_particles=keep_particles,
-                     name=getattr(scenario, "name", ""), max_steps=limit, nominal=nominal, progress=progress)
+    options = RunOptions(nominal=nominal, keep_particles=keep_particles, name=getattr(scenario, "name", ""),
+                         progress=progress)
+    return run_model(auv, planner=planner, params=params, seed=seed, max_steps=limit, options=options)
 
 
-__all__ = ["RunRecord", "run_once", "run_model", "run_scenario", "resolve_params", "default_max_steps", "STATIC_PLANNERS"]
+__all__ = ["RunRecord", "RunOptions", "run_once", "run_model", "run_scenario", "resolve_params",
+           "default_max_steps", "named_policy"]

@@ -22,13 +22,20 @@ which is why the rollout is one call rather than one call per rollout step.
 
 Two more signatures serve the simulators beyond the search (a fixed schedule's Monte-Carlo, docs/DESIGN.md §7):
 `SIM_STEP_SIG` is `step` with the failure cause as a fifth value, `PROGRESS_SIG` tells how far along its
-route a state is (a waypoint index).
+route a state is (a waypoint index). `SIMULATOR_T` packs what those simulators fly (`sim_step`, `legal`,
+`progress` and the two parameter arrays) into one argument.
+
+The other half of the contract is the policy's (`Policy` below): whatever decides a real step -- the online
+planner, a static baseline, a fixed schedule -- is asked `decide(belief, state)` and told
+`observe(decision, outcome)`, so that a run (`sim.run`) flies every one of them the same way.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numba import types
@@ -52,6 +59,7 @@ ROLLOUT_T = types.FunctionType(ROLLOUT_SIG)
 LEGAL_T = types.FunctionType(LEGAL_SIG)
 SIM_STEP_T = types.FunctionType(SIM_STEP_SIG)
 PROGRESS_T = types.FunctionType(PROGRESS_SIG)
+SIMULATOR_T = types.Tuple((SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T))
 
 NO_OBSERVATION = -1
 
@@ -93,3 +101,76 @@ class Problem:
     c_max: float = 1.0    # largest one-step cost (the smallest is 0): a failure probability costs 1
     horizon_actions: int = -1   # bitmask of the actions that advance the search's horizon; -1 = all
     min_depth: int = 0    # the shortest horizon (in horizon steps) that sees the problem's longest risky stretch
+
+
+def _no_values() -> np.ndarray:
+    return np.zeros(0, np.float64)
+
+
+@dataclass
+class Decision:
+    """What a policy decided for one real step: the action, and for a search what it was drawn from."""
+
+    action: int
+    a_lo: int
+    a_hi: int
+    p_lo: float           # the root mixture's weight of a_lo (1: no mixture)
+    lam: float            # lambda after this search (carried to the next step); 0 without a search
+    c_hat: float          # the budget this decision was planned under; nan for a policy without one
+    nodes: int
+    root_n: np.ndarray = field(repr=False)
+    # The root's Q_R and Q_C the policy was computed from: with the stderr tolerance those under the top of the
+    # bracket that holds the multiplier of the root's values, which may differ from `lam` (docs/DESIGN.md,
+    # "The planners")
+    root_qr: np.ndarray = field(repr=False)
+    root_qc: np.ndarray = field(repr=False)
+    root_se: np.ndarray = field(repr=False)   # the mixture's tolerance width per action (a standard error)
+
+    @classmethod
+    def only(cls, action: int) -> Decision:
+        """A decision taken without a search (a static policy's): `action`, with probability 1."""
+        action = int(action)
+        return cls(action, action, action, 1.0, 0.0, math.nan, 0, np.zeros(0, np.int64), _no_values(),
+                   _no_values(), _no_values())
+
+    @property
+    def mixed(self) -> bool:
+        return 0.0 < self.p_lo < 1.0 and self.a_lo != self.a_hi
+
+    @property
+    def p_played(self) -> float:
+        if not self.mixed:
+            return 1.0
+        return self.p_lo if self.action == self.a_lo else 1.0 - self.p_lo
+
+    @property
+    def other(self) -> int:
+        return self.a_hi if self.action == self.a_lo else self.a_lo
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a real step gave, as the policy is told it after the step."""
+
+    reward: float
+    cost: float                      # c_t, what the step cost the vehicle (1: it failed)
+    expected_cost: float = math.nan  # C(b, a): the belief's expected immediate cost of the played action
+    terminal: bool = False
+    state: object = None             # what the vehicle knows after the step: the same kind as `decide`'s `state`
+
+
+class Policy(Protocol):
+    """Whatever decides a real step.
+
+    `belief`: the belief as states of the planner's model, one row per particle (an (N, state_dim) float64
+    array): the slots the vehicle knows of itself are the same in every row, the rest are each particle's
+    hypothesis. `state`: what the vehicle knows of itself and nothing else -- for the AUV a
+    `problems.auv.policies.VehicleView`, whose state array has the true position blanked; None where the
+    belief says everything (the tiger, the CMDP references). No policy is ever given the true state.
+    `depth`: the horizon it searches to (0: it does not search)."""
+
+    depth: int
+
+    def decide(self, belief: np.ndarray, state) -> Decision: ...
+
+    def observe(self, decision: Decision, outcome: Outcome) -> None: ...

@@ -1,21 +1,21 @@
 """Planner objects over the compiled search: parameter checks, lambda and budget carried between real steps.
 
 A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem, params)` is POMCP or CC-POMCP depending on `params.name`, and
-`decide(root_particles)` plans one real step, `observe(decision, cost)` updates the budget after it (CC-POMCP
-only, docs/DESIGN.md §3). Every parameter is checked here, in Python, before anything reaches compiled code.
+`decide(belief)` plans one real step from the root particles, `observe(decision, outcome)` updates the budget
+after it (CC-POMCP only, docs/DESIGN.md, "The planners"): the policy protocol of `solver.interface`. Every parameter is checked here, in Python, before anything reaches compiled code.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
 from w2l_mission.errors import input_error
 from w2l_mission.params import HORIZONS, ONLINE_PLANNERS, ROOT_VALUES, PLANNERS, PlannerParams
 from w2l_mission.solver.interface import (
-    LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Problem, entry_point, first_class,
+    LEGAL_SIG, ROLLOUT_SIG, STATE_DTYPE, STEP_SIG, Decision, Outcome, Problem, entry_point, first_class,
 )
 from w2l_mission.solver.search import (
     LAMBDA_CONSTANT, LAMBDA_HARMONIC, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB, search, steps_cap, ucb_tables,
@@ -82,37 +82,6 @@ def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
     return (r_max - r_min) * (discounted + other_steps) / tau
 
 
-@dataclass
-class Decision:
-    action: int
-    a_lo: int
-    a_hi: int
-    p_lo: float
-    lam: float            # lambda after this search (carried to the next step)
-    c_hat: float          # the budget this decision was planned under
-    nodes: int
-    root_n: np.ndarray = field(repr=False)
-    # The root's Q_R and Q_C the policy was computed from: with the stderr tolerance those under the top of the
-    # bracket that holds the multiplier of the root's values, which may differ from `lam` (docs/DESIGN.md §3)
-    root_qr: np.ndarray = field(repr=False)
-    root_qc: np.ndarray = field(repr=False)
-    root_se: np.ndarray = field(repr=False)   # the mixture's tolerance width per action (a standard error)
-
-    @property
-    def mixed(self) -> bool:
-        return 0.0 < self.p_lo < 1.0 and self.a_lo != self.a_hi
-
-    @property
-    def p_played(self) -> float:
-        if not self.mixed:
-            return 1.0
-        return self.p_lo if self.action == self.a_lo else 1.0 - self.p_lo
-
-    @property
-    def other(self) -> int:
-        return self.a_hi if self.action == self.a_lo else self.a_lo
-
-
 class OnlinePlanner:
     """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next."""
 
@@ -149,9 +118,12 @@ class OnlinePlanner:
         self.schedule = LAMBDA_SCHEDULES[params.lambda_step]
         self._ucb_tables = ucb_tables(params.simulations)
 
-    def decide(self, root_particles: np.ndarray) -> Decision:
+    def decide(self, belief: np.ndarray, state=None) -> Decision:
+        """One real step planned from `belief`, the root particles (one state of the problem per row). The
+        search needs nothing else: for the AUV the vehicle's own slots are already in every particle, so
+        `state` (what the vehicle knows, `solver.interface.Policy`) is not read."""
         p, pr = self.params, self.problem
-        particles = np.ascontiguousarray(root_particles, dtype=STATE_DTYPE)
+        particles = np.ascontiguousarray(belief, dtype=STATE_DTYPE)
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
         action, a_lo, a_hi, p_lo, lam, nodes = self._search(
@@ -164,24 +136,24 @@ class OnlinePlanner:
         return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
                         self._n.copy(), self._qr.copy(), self._qc.copy(), self._se.copy())
 
-    def observe(self, decision: Decision, cost: float, expected_cost: float = math.nan) -> None:
+    def observe(self, decision: Decision, outcome: Outcome) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).
 
-        `cost` is what the real step cost the vehicle (the paper's c_t). With `expected_cost_budget` the
-        budget is charged with `expected_cost` instead: C(b, a), the belief's expected immediate cost of the
-        played action, which in the belief MDP that CC-POMCP plans on is the step's cost. For the AUV it is
-        the fraction of the belief that fails on the step -- what the particle filter counts as it moves the
-        belief (`sim.run` passes it, the increment of the study's cumulative collision), so no second pass
-        over the particles is made for it; with the state observed it is the step's failure probability
-        (`problems.cmdp_reference`). A vehicle
-        that is still running has always paid c_t = 0, so charging c_t never spends the budget on the risk a
+        `outcome.cost` is what the real step cost the vehicle (the paper's c_t). With `expected_cost_budget`
+        the budget is charged with `outcome.expected_cost` instead: C(b, a), the belief's expected immediate
+        cost of the played action, which in the belief MDP that CC-POMCP plans on is the step's cost. For the
+        AUV it is the fraction of the belief that fails on the step -- what the particle filter counts as it
+        moves the belief (`sim.run` passes it, the increment of the study's cumulative collision), so no
+        second pass over the particles is made for it; with the state observed it is the step's failure
+        probability (`problems.cmdp_reference`). A vehicle that is still running has always paid c_t = 0, so charging c_t never spends the budget on the risk a
         surviving run took (docs/THRESHOLD.md).
         """
         if not self.constrained:
             return
+        cost = outcome.cost
         if self.params.expected_cost_budget:
-            if math.isnan(expected_cost):
+            if math.isnan(outcome.expected_cost):
                 raise ValueError("expected_cost_budget: observe() needs the step's expected cost C(b, a)")
-            cost = expected_cost
+            cost = outcome.expected_cost
         self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.gamma), decision.mixed,
                                         decision.p_played, float(decision.root_qc[decision.other])))
