@@ -186,3 +186,79 @@ def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
     assert bound == pytest.approx(203.0 * (discounted + 2 * params.depth + 1) / 1e4)
     assert all(0.0 <= lam <= bound for lam in rec.lam)
     assert max(rec.lam) == pytest.approx(bound)
+
+
+def _grid_model(lanes_grid, planner, model):
+    from w2l_mission.problems.auv import with_route_horizon
+    from w2l_mission.problems.auv.grid import build_model
+
+    classes, path, direction = lanes_grid
+    path = np.asarray(path, np.int64)
+    return with_route_horizon(build_model(classes, direction, path[-1], model, fast(planner), 1.0, path=path),
+                              classes, 1.0)
+
+
+def test_the_true_vehicle_is_chosen_apart_from_the_planners_model(lanes_grid):
+    """As pomdp_py's Agent and Environment: the belief is the planner's model's, the steps the true vehicle's.
+    m3 decides from what the vehicle knows of itself (its moves since the fix), not from the belief, so with a
+    rougher true vehicle it flies the track the rough model flies on both sides, while its belief moves as
+    the planner's model says."""
+    from w2l_mission.params import ModelParams
+    from w2l_mission.sim.run import run_model
+
+    planner_model = _grid_model(lanes_grid, "m3", ModelParams())
+    rough = _grid_model(lanes_grid, "m3", ModelParams(p_move_ok=0.5, p_overshoot=0.25, p_undershoot=0.25))
+    kw = dict(planner="m3", params=fast("m3"), seed=4, max_steps=60, options=RunOptions(keep_particles=True))
+    mixed = run_model(planner_model, vehicle=rough, **kw)
+    rough_both = run_model(rough, **kw)
+    default = run_model(planner_model, **kw)
+    assert mixed.actions == rough_both.actions and np.array_equal(mixed.true_cells, rough_both.true_cells)
+    assert not np.array_equal(mixed.true_cells[:len(default.true_cells)], default.true_cells[:len(mixed.true_cells)])
+    assert any(not np.array_equal(a, b) for a, b in zip(mixed.particles, rough_both.particles))
+    # by default the vehicle is the model itself
+    same = run_model(planner_model, vehicle=planner_model, **kw).to_json()
+    expected = default.to_json()
+    for record in (same, expected):
+        record.pop("planning_time_s")
+    assert same == expected
+
+
+class _Watching:
+    """A policy written outside the package against `solver.interface.Policy`: it moves while it may, and
+    keeps what it was shown."""
+
+    depth = 0
+
+    def __init__(self):
+        self.shown, self.told = [], []
+
+    def decide(self, belief, state):
+        from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
+        from w2l_mission.solver.interface import Decision
+
+        self.shown.append((belief.copy(), state))
+        return Decision.only(MOVE if state.can_move else LOCALIZE)
+
+    def observe(self, decision, outcome):
+        self.told.append((decision.action, outcome))
+
+
+def test_a_policy_sees_the_belief_and_what_the_vehicle_knows_never_its_true_position(lanes_grid):
+    from w2l_mission.params import ModelParams
+    from w2l_mission.problems.auv.layout import DC, DR, TC, TR
+    from w2l_mission.sim.run import run_model
+
+    policy = _Watching()
+    rec = run_model(_grid_model(lanes_grid, "m1", ModelParams()), planner="watching", params=fast("m1"), seed=1,
+                    max_steps=40, policy=policy)
+    assert rec.steps == len(policy.shown) == len(policy.told) > 1 and rec.planner == "watching"
+    for t, (belief, view) in enumerate(policy.shown):
+        assert np.isnan(view.state[TR]) and np.isnan(view.state[TC])
+        # the belief: the particles' cells, each with the vehicle's own dead-reckoned cell
+        assert (belief[:, DR] == view.state[DR]).all() and (belief[:, DC] == view.state[DC]).all()
+        assert np.isfinite(belief[:, [TR, TC]]).all()
+        assert view.progress == rec.progress[t] and tuple(view.state[[DR, DC]]) == tuple(rec.dr_cells[t])
+    for t, (action, outcome) in enumerate(policy.told):
+        assert rec.actions[t] == ("move", "localize")[action]
+        assert outcome.reward == rec.rewards[t] and outcome.expected_cost == rec.failed_fraction[t]
+        assert np.isnan(outcome.state.state[TR]) and outcome.terminal == (t == rec.steps - 1 and rec.outcome != "timeout")

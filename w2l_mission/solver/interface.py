@@ -59,7 +59,6 @@ ROLLOUT_T = types.FunctionType(ROLLOUT_SIG)
 LEGAL_T = types.FunctionType(LEGAL_SIG)
 SIM_STEP_T = types.FunctionType(SIM_STEP_SIG)
 PROGRESS_T = types.FunctionType(PROGRESS_SIG)
-SIMULATOR_T = types.Tuple((SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T))
 
 NO_OBSERVATION = -1
 
@@ -67,6 +66,9 @@ NO_OBSERVATION = -1
 # whenever it compiles a call that passes them on, which the search does (`search._simulate`).
 warnings.filterwarnings("ignore", message="First-class function type feature is experimental",
                         category=NumbaExperimentalFeatureWarning)
+
+# (after the filter: building a tuple type of function types warns as well)
+SIMULATOR_T = types.Tuple((SIM_STEP_T, LEGAL_T, PROGRESS_T, MI_T, MF_T))
 
 
 def first_class(dispatcher, signature):
