@@ -261,4 +261,5 @@ def test_a_policy_sees_the_belief_and_what_the_vehicle_knows_never_its_true_posi
     for t, (action, outcome) in enumerate(policy.told):
         assert rec.actions[t] == ("move", "localize")[action]
         assert outcome.reward == rec.rewards[t] and outcome.expected_cost == rec.failed_fraction[t]
-        assert np.isnan(outcome.state.state[TR]) and outcome.terminal == (t == rec.steps - 1 and rec.outcome != "timeout")
+        assert np.isnan(outcome.state.state[TR])
+        assert outcome.terminal == (t == rec.steps - 1 and rec.outcome != "timeout")

@@ -34,7 +34,7 @@ from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk, simulator_of
 from w2l_mission.problems.auv import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
-from w2l_mission.problems.auv.policies import fixes_passed, scheduled_action
+from w2l_mission.problems.auv.policies import fixes_passed, next_scheduled, scheduled_action
 from w2l_mission.sim.record import step_limit
 from w2l_mission.solver.interface import SIMULATOR_T, STATE_DTYPE, entry_point
 
@@ -178,11 +178,11 @@ def _segment_failures(simulator, starts, schedule, segment):
     for run in range(starts.shape[0]):
         if not _leg_start(sim_step, mi, mf, starts[run], state, surface_first):
             continue   # the leg before carries it
-        next_k = 0
+        next_k, next_fix = 0, next_scheduled(schedule, 0)
         furthest = progress_of(state, mi, mf)
         for _ in range(segment.max_steps):
             move_available = (legal(state, mi, mf) >> MOVE) & 1 == 1
-            action = scheduled_action(move_available, progress_of(state, mi, mf), schedule, next_k)
+            action = scheduled_action(move_available, progress_of(state, mi, mf), next_fix)
             _r, _c, _o, terminal, _why = sim_step(state, action, mi, mf)
             if state[STATUS] == FAILED:
                 failures += 1
@@ -190,7 +190,7 @@ def _segment_failures(simulator, starts, schedule, segment):
             here = progress_of(state, mi, mf)
             furthest = max(furthest, here)
             if action == LOCALIZE:
-                next_k = fixes_passed(schedule, next_k, furthest)
+                next_k, next_fix = fixes_passed(schedule, next_k, furthest)
                 if next_k > stop_after:
                     break
             if terminal:

@@ -26,7 +26,7 @@ from numba import njit, types
 from scipy.stats import beta
 
 from w2l_mission.problems.auv.layout import ACTIVE, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
-from w2l_mission.problems.auv.policies import every_k_action, fixes_passed, scheduled_action
+from w2l_mission.problems.auv.policies import every_k_action, fixes_passed, next_scheduled, scheduled_action
 from w2l_mission.sim.record import step_limit
 from w2l_mission.solver.interface import (
     LEGAL_SIG, PROGRESS_SIG, SIM_STEP_SIG, SIMULATOR_T, STATE_DTYPE, entry_point, first_class,
@@ -76,7 +76,7 @@ def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
     state = np.empty(starts.shape[1], STATE_DTYPE)
     for run in range(n_runs):
         state[:] = starts[run]
-        next_k = 0           # the next scheduled waypoint (index into `schedule`)
+        next_k, next_fix = 0, next_scheduled(schedule, 0)   # the next scheduled waypoint: index, decision point
         moves_since_fix = 0
         furthest = progress_of(state, mi, mf)
         traced = run < tracks.shape[0]
@@ -86,7 +86,7 @@ def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
         for step in range(policy.max_steps):
             move_available = (legal(state, mi, mf) >> MOVE) & 1 == 1
             if policy.kind == BY_WAYPOINT:
-                action = scheduled_action(move_available, progress_of(state, mi, mf), schedule, next_k)
+                action = scheduled_action(move_available, progress_of(state, mi, mf), next_fix)
             else:
                 action = every_k_action(move_available, moves_since_fix, policy.k)
             if not move_available:
@@ -98,7 +98,7 @@ def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
                 surfacings[run] += 1
                 moves_since_fix = 0
                 if state[STATUS] == ACTIVE:
-                    next_k = fixes_passed(schedule, next_k, max(progress_of(state, mi, mf), furthest))
+                    next_k, next_fix = fixes_passed(schedule, next_k, max(progress_of(state, mi, mf), furthest))
             else:
                 moves_since_fix += 1
             if state[STATUS] != FAILED:

@@ -1,8 +1,10 @@
 """Planner objects over the compiled search: parameter checks, lambda and budget carried between real steps.
 
-A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem, params)` is POMCP or CC-POMCP depending on `params.name`, and
-`decide(belief)` plans one real step from the root particles, `observe(decision, outcome)` updates the budget
-after it (CC-POMCP only, docs/DESIGN.md, "The planners"): the policy protocol of `solver.interface`. Every parameter is checked here, in Python, before anything reaches compiled code.
+A `Problem` (`solver.interface`) bundles a compiled model with the reward range; `OnlinePlanner(problem,
+params)` is POMCP or CC-POMCP depending on `params.name`, and `decide(belief)` plans one real step from the
+root particles, `observe(decision, outcome)` updates the budget after it (CC-POMCP only, docs/DESIGN.md,
+"The planners"): the policy protocol of `solver.interface`. Every parameter is checked here, in Python, before
+anything reaches compiled code.
 """
 
 from __future__ import annotations
@@ -145,8 +147,8 @@ class OnlinePlanner:
         AUV it is the fraction of the belief that fails on the step -- what the particle filter counts as it
         moves the belief (`sim.run` passes it, the increment of the study's cumulative collision), so no
         second pass over the particles is made for it; with the state observed it is the step's failure
-        probability (`problems.cmdp_reference`). A vehicle that is still running has always paid c_t = 0, so charging c_t never spends the budget on the risk a
-        surviving run took (docs/THRESHOLD.md).
+        probability (`problems.cmdp_reference`). A vehicle that is still running has always paid c_t = 0, so
+        charging c_t never spends the budget on the risk a surviving run took (docs/THRESHOLD.md).
         """
         if not self.constrained:
             return

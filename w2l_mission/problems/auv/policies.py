@@ -7,8 +7,10 @@ again from the fix. `SchedulePolicy` flies a fixed surfacing schedule.
 
 The rules are compiled (`every_k_action`, `scheduled_action`, `fixes_passed`) because the schedule's
 Monte-Carlo (`plan.schedule`, `plan.optimal`) flies them too, in its compiled loop: one rule, in one place.
-A compiled kernel that calls them keeps its cache against its own file: after changing a rule here, touch
-`plan/schedule.py` and `plan/optimal.py` (or clear `__pycache__`).
+The rule of every step takes scalars only (the next scheduled fix, not the schedule): an array argument costs
+a compiled call its reference counting, measured at 5-10 % of the schedule's Monte-Carlo. A compiled kernel
+that calls them keeps its cache against its own file: after changing a rule here, touch `plan/schedule.py`
+and `plan/optimal.py` (or clear `__pycache__`).
 
 All of them follow the policy protocol of `solver.interface` (`decide(belief, state)`,
 `observe(decision, outcome)`), as the online planner does, so that a run flies every policy the same way.
@@ -25,6 +27,8 @@ from numba import njit
 from w2l_mission.params import STATIC_PLANNERS
 from w2l_mission.problems.auv.layout import FAILED, LOCALIZE, MOVE, STATUS, TC, TR
 from w2l_mission.solver.interface import Decision, Outcome
+
+NO_FIX = np.iinfo(np.int64).max   # the next scheduled fix once the schedule is done: never reached
 
 
 @dataclass(frozen=True)
@@ -57,23 +61,26 @@ def every_k_action(move_available, moves_since_fix, k):
 
 
 @njit(cache=True, nogil=True)
-def scheduled_action(move_available, here, schedule, next_k):
-    """Localize where the dead-reckoned position `here` (a decision point) has reached the next scheduled one,
-    `schedule[next_k]`, or passed it; and where move is unavailable (believed arrived but not)."""
-    if not move_available:
-        return LOCALIZE
-    if next_k < schedule.shape[0] and here >= schedule[next_k]:
-        return LOCALIZE
-    return MOVE
+def scheduled_action(move_available, here, next_fix):
+    """Localize where the dead-reckoned position `here` (a decision point) has reached the next scheduled fix
+    `next_fix` (`next_scheduled`), or passed it; and where move is unavailable (believed arrived but not)."""
+    return LOCALIZE if not move_available or here >= next_fix else MOVE
+
+
+@njit(cache=True, nogil=True)
+def next_scheduled(schedule, next_k):
+    """The decision point of the scheduled fix `next_k`; `NO_FIX` past the last one."""
+    return schedule[next_k] if next_k < schedule.shape[0] else NO_FIX
 
 
 @njit(cache=True, nogil=True)
 def fixes_passed(schedule, next_k, reached):
-    """The next scheduled fix after one taken at decision point `reached`: a fix counts for every scheduled
-    point it lands on or beyond, since surfacing again on the spot would learn nothing."""
+    """After a fix taken at decision point `reached`: the next scheduled fix, as (its index into `schedule`, its
+    decision point). A fix counts for every scheduled point it lands on or beyond, since surfacing again on
+    the spot would learn nothing."""
     while next_k < schedule.shape[0] and schedule[next_k] <= reached:
         next_k += 1
-    return next_k
+    return next_k, next_scheduled(schedule, next_k)
 
 
 class StaticPlanner:
@@ -105,16 +112,16 @@ class SchedulePolicy:
     def __init__(self, schedule):
         self.name = "fixed schedule"
         self.schedule = np.array(sorted(int(i) for i in schedule), np.int64)
-        self.next_k = 0
+        self.next_k, self.next_fix = 0, int(next_scheduled(self.schedule, 0))
         self.furthest = 0
 
     def decide(self, belief: np.ndarray, state: VehicleView) -> Decision:
-        return Decision.only(scheduled_action(state.can_move, state.progress, self.schedule, self.next_k))
+        return Decision.only(scheduled_action(state.can_move, state.progress, self.next_fix))
 
     def observe(self, decision: Decision, outcome: Outcome) -> None:
         after: VehicleView = outcome.state
         if after.state[STATUS] == FAILED:
             return
         if decision.action == LOCALIZE:
-            self.next_k = fixes_passed(self.schedule, self.next_k, max(after.progress, self.furthest))
+            self.next_k, self.next_fix = fixes_passed(self.schedule, self.next_k, max(after.progress, self.furthest))
         self.furthest = max(self.furthest, after.progress)
