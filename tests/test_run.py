@@ -12,7 +12,7 @@ from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_SURFACE, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import PlannerParams, paper_params
-from w2l_mission.sim.run import run_once
+from w2l_mission.sim.run import RunOptions, run_once
 
 FAST = {"simulations": 300, "particles": 300}
 
@@ -24,7 +24,7 @@ def fast(planner, **changes):
 def test_record_is_complete_and_consistent(lanes_grid):
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="cc-pomcp", params=fast("cc-pomcp"), seed=3,
-                   keep_particles=True, name="mini")
+                   options=RunOptions(keep_particles=True, name="mini"))
     assert rec.outcome in ("goal", "failed", "timeout")
     assert (rec.failure_cause is None) == (rec.outcome != "failed")
     n = rec.steps
@@ -162,7 +162,7 @@ def test_gps_noise_run_keeps_dead_reckoning_on_the_fix(lanes_grid):
 
     classes, path, direction = lanes_grid
     rec = run_once(classes, path, direction, planner="m3", params=fast("m3"), seed=2,
-                   model=ModelParams(gps_noise_m=1.0), keep_particles=True)
+                   model=ModelParams(gps_noise_m=1.0), options=RunOptions(keep_particles=True))
     assert rec.outcome in ("goal", "failed", "timeout") and rec.localizations >= 1
     for t, action in enumerate(rec.actions[:-1]):
         if action == "localize":
@@ -186,3 +186,80 @@ def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
     assert bound == pytest.approx(203.0 * (discounted + 2 * params.search.depth + 1) / 1e4)
     assert all(0.0 <= lam <= bound for lam in rec.lam)
     assert max(rec.lam) == pytest.approx(bound)
+
+
+def _grid_model(lanes_grid, planner, model):
+    from w2l_mission.problems.auv import with_route_horizon
+    from w2l_mission.problems.auv.grid import build_model
+
+    classes, path, direction = lanes_grid
+    path = np.asarray(path, np.int64)
+    return with_route_horizon(build_model(classes, direction, path[-1], model, fast(planner), 1.0, path=path),
+                              classes, 1.0)
+
+
+def test_the_true_vehicle_is_chosen_apart_from_the_planners_model(lanes_grid):
+    """As pomdp_py's Agent and Environment: the belief is the planner's model's, the steps the true vehicle's.
+    m3 decides from what the vehicle knows of itself (its moves since the fix), not from the belief, so with a
+    rougher true vehicle it flies the track the rough model flies on both sides, while its belief moves as
+    the planner's model says."""
+    from w2l_mission.params import ModelParams
+    from w2l_mission.sim.run import run_model
+
+    planner_model = _grid_model(lanes_grid, "m3", ModelParams())
+    rough = _grid_model(lanes_grid, "m3", ModelParams(p_move_ok=0.5, p_overshoot=0.25, p_undershoot=0.25))
+    kw = dict(planner="m3", params=fast("m3"), seed=4, max_steps=60, options=RunOptions(keep_particles=True))
+    mixed = run_model(planner_model, vehicle=rough, **kw)
+    rough_both = run_model(rough, **kw)
+    default = run_model(planner_model, **kw)
+    assert mixed.actions == rough_both.actions and np.array_equal(mixed.true_cells, rough_both.true_cells)
+    assert not np.array_equal(mixed.true_cells[:len(default.true_cells)], default.true_cells[:len(mixed.true_cells)])
+    assert any(not np.array_equal(a, b) for a, b in zip(mixed.particles, rough_both.particles))
+    # by default the vehicle is the model itself
+    same = run_model(planner_model, vehicle=planner_model, **kw).to_json()
+    expected = default.to_json()
+    for record in (same, expected):
+        record.pop("planning_time_s")
+    assert same == expected
+
+
+class _Watching:
+    """A policy written outside the package against `solver.interface.Policy`: it moves while it may, and
+    keeps what it was shown."""
+
+    depth = 0
+
+    def __init__(self):
+        self.shown, self.told = [], []
+
+    def decide(self, belief, state):
+        from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
+        from w2l_mission.solver.interface import Decision
+
+        self.shown.append((belief.copy(), state))
+        return Decision.only(MOVE if state.can_move else LOCALIZE)
+
+    def observe(self, decision, outcome):
+        self.told.append((decision.action, outcome))
+
+
+def test_a_policy_sees_the_belief_and_what_the_vehicle_knows_never_its_true_position(lanes_grid):
+    from w2l_mission.params import ModelParams
+    from w2l_mission.problems.auv.layout import DC, DR, TC, TR
+    from w2l_mission.sim.run import run_model
+
+    policy = _Watching()
+    rec = run_model(_grid_model(lanes_grid, "m1", ModelParams()), planner="watching", params=fast("m1"), seed=1,
+                    max_steps=40, policy=policy)
+    assert rec.steps == len(policy.shown) == len(policy.told) > 1 and rec.planner == "watching"
+    for t, (belief, view) in enumerate(policy.shown):
+        assert np.isnan(view.state[TR]) and np.isnan(view.state[TC])
+        # the belief: the particles' cells, each with the vehicle's own dead-reckoned cell
+        assert (belief[:, DR] == view.state[DR]).all() and (belief[:, DC] == view.state[DC]).all()
+        assert np.isfinite(belief[:, [TR, TC]]).all()
+        assert view.progress == rec.progress[t] and tuple(view.state[[DR, DC]]) == tuple(rec.dr_cells[t])
+    for t, (action, outcome) in enumerate(policy.told):
+        assert rec.actions[t] == ("move", "localize")[action]
+        assert outcome.reward == rec.rewards[t] and outcome.expected_cost == rec.failed_fraction[t]
+        assert np.isnan(outcome.state.state[TR])
+        assert outcome.terminal == (t == rec.steps - 1 and rec.outcome != "timeout")

@@ -14,8 +14,8 @@ from w2l_mission.params import ModelParams, default_params, paper_params
 from w2l_mission.problems.auv.grid.builder import build_grid_model
 from w2l_mission.problems.auv.grid.kernels import STATE_DIM, initial_state
 from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
-from w2l_mission.solver.interface import LEGAL_SIG, NO_OBSERVATION, ROLLOUT_SIG, STEP_SIG, Problem
-from w2l_mission.solver.planner import Decision, NoDecision, OnlinePlanner, lambda_max
+from w2l_mission.solver.interface import LEGAL_SIG, NO_OBSERVATION, ROLLOUT_SIG, STEP_SIG, Decision, Outcome, Problem
+from w2l_mission.solver.planner import NoDecision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
     LAMBDA_CONSTANT, LAMBDA_HARMONIC, NOT_SIMULATED, SETTINGS_T, TOLERANCE_STDERR, _child_slot, borrowed, bracket_multiplier,
     child_table_size, draw_from_mixture, greedy_root_values, new_tree, pack_settings, root_mixture, root_std_errs,
@@ -355,7 +355,7 @@ def test_planner_budget_update_uses_the_played_actions_probability_and_the_other
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
                  root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2))
     assert d.mixed and d.p_played == 0.75 and d.other == LOCALIZE
-    planner.observe(d, 0.0)
+    planner.observe(d, Outcome(0.0, 0.0))
     assert planner.c_hat == pytest.approx((0.1 - 0.25 * 0.02) / (0.9 * 0.75))
 
 
@@ -540,7 +540,7 @@ def test_lambda_is_carried_from_one_real_step_to_the_next():
     seed_numba(2)
     first = planner.decide(roots)
     assert first.lam > params.search.lambda_init   # the tight budget raised it
-    planner.observe(first, 0.0, 0.0)
+    planner.observe(first, Outcome(0.0, 0.0, 0.0))
     at_goal = np.tile(np.array([2, 12, model.goal[0], model.goal[1], 0, 0], np.float64), (50, 1))
     second = planner.decide(at_goal)   # dead-reckoned at the goal: only a fix
     assert second.action == LOCALIZE and second.lam == first.lam
@@ -558,7 +558,7 @@ def test_the_papers_lambda_accumulates_across_real_steps():
     seed_numba(3)
     first = planner.decide(roots)
     assert abs(first.lam - 50.0) <= 0.3
-    planner.observe(first, 0.0)
+    planner.observe(first, Outcome(0.0, 0.0))
     second = planner.decide(roots)
     assert abs(second.lam - first.lam) <= 0.3
 
