@@ -1,4 +1,4 @@
-"""The navigation models side by side on the bundled St. Thomas mission (docs/DESIGN.md §2).
+"""The navigation models side by side on the bundled St. Thomas mission (docs/DESIGN.md, "The model").
 
 1. Decision time: CC-POMCP at the paper's 2,000 simulations along the nominal run, the paper-grid model and
    the metric model, measured in the same process one after the other (the ratio is what to compare: absolute
@@ -6,7 +6,8 @@
 2. Resolution: the metric model at several cell sizes; never surfacing, surfacing about every kilometre, and
    the CC-POMCP schedule, each with its Monte-Carlo P(failure) and 95 % interval. With the paper-grid model
    for comparison, whose drift per metre changes with the cell.
-3. Learning (docs/DESIGN.md §2.2): the metric model at 50 m without and with `learn_from_fixes`: CC-POMCP's
+3. Learning (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres"): the metric model at 50 m without and with
+`learn_from_fixes`: CC-POMCP's
    decision time (interleaved pairs, as in 1), P(failure) surfacing about every kilometre, and the optimal
    fixed schedule (`--planner optimal`: its fixes and certified P(failure)).
 

@@ -1,5 +1,5 @@
-"""Time of the optimal fixed schedule (docs/DESIGN.md §7.1) on St. Thomas, warm, and (with --maps) the issue-10
-table: per map, the budget-tight CC-POMCP schedule and the optimum, both certified.
+"""Time of the optimal fixed schedule (docs/DESIGN.md, "The optimal fixed schedule") on St. Thomas, warm, and
+(with --maps) the issue-10 table: per map, the budget-tight CC-POMCP schedule and the optimum, both certified.
 
     python benchmarks/bench_optimal.py [--repeat 3] [--maps]
 

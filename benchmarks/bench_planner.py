@@ -100,8 +100,8 @@ def main() -> int:
         print(f"{name:<15} {len(t):>9} {median:>10.2f} {median / floor:>7.1f} {np.percentile(t, 10):>8.2f} "
               f"{np.percentile(t, 90):>8.2f} {t.max():>8.2f} {params.search.simulations / (median / 1000):>10,.0f} "
               f"{statistics.median(run_walls):>7.2f}  {''.join(outcomes)} (g=goal f=failed t=timeout)")
-    print("parameters: each configuration's (docs/DESIGN.md §3); decision time = root particles + search + "
-          "policy, as in a run")
+    print("parameters: each configuration's (docs/DESIGN.md, \"The planners\"); decision time = root particles + "
+          "search + policy, as in a run")
 
     if not args.skip_startup:
         with tempfile.TemporaryDirectory(prefix="w2l-numba-cold-") as cache:

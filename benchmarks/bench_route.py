@@ -1,5 +1,5 @@
-"""Plan time against route length (docs/DESIGN.md §7.1 "Speed"): `make_plan` on a coast of repeating headlands,
-the route 5, 10, 20 and 40 km long, warm, with its stages.
+"""Plan time against route length (docs/DESIGN.md, "The optimal fixed schedule", "Speed"): `make_plan` on a coast of
+repeating headlands, the route 5, 10, 20 and 40 km long, warm, with its stages.
 
     python benchmarks/bench_route.py [--lengths 5 10 20 40] [--repeat 1]
 

@@ -5,8 +5,8 @@
 
 Runs `--seeds` seeds (0..N-1) of every configuration in every environment in parallel processes and prints
 one row per (environment, configuration): physical failure rate, mean and std of the cumulative collision
-percentage (100 x the sum over a run of the belief's failed-particle fraction, docs/DESIGN.md §6), the share of runs
-over the 10 % threshold, mean localizations, mean steps, mean decision time (ms). A configuration is a name
+percentage (100 x the sum over a run of the belief's failed-particle fraction, docs/DESIGN.md, "Metrics"), the share of
+runs over the 10 % threshold, mean localizations, mean steps, mean decision time (ms). A configuration is a name
 of `w2l_mission.sim.configs.CONFIGS` (`cc-pomcp`, `cc-pomcp-paper`, `pomcp`, ...), or
 `LABEL[@BASE]:field=value,...`: the registry entry BASE (the product's CC-POMCP when BASE is not one)
 with PlannerParams overrides, shown as LABEL, e.g. `hi-sims:simulations=10000` or

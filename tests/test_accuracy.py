@@ -1,5 +1,6 @@
-"""The map's own accuracy in the collision check (docs/DESIGN.md §2.2): a layer's uncertainty_m and a chart's
-M_QUAL/CATZOC zones grow land in the metric model's collision raster, so risk and fixes rise with them."""
+"""The map's own accuracy in the collision check (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres"): a
+layer's uncertainty_m and a chart's M_QUAL/CATZOC zones grow land in the metric model's collision raster, so risk and
+fixes rise with them."""
 
 import numpy as np
 import pytest

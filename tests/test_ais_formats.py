@@ -1,6 +1,6 @@
-"""AIS as it is logged (issue 21, docs/DESIGN.md §2.5): NMEA with tag blocks, the USCG NAIS log, Gatehouse
-wrappers, `.nm4`, the archive's CSV in both spellings, gzip and zip, told apart by content; non-AIS lines
-skipped and counted, checksum failures counted and a file with too many refused, relative tag-block times
+"""AIS as it is logged (issue 21, docs/DESIGN.md, "Traffic: a graded surfacing risk"): NMEA with tag blocks, the USCG
+NAIS log, Gatehouse wrappers, `.nm4`, the archive's CSV in both spellings, gzip and zip, told apart by content; non-AIS
+lines skipped and counted, checksum failures counted and a file with too many refused, relative tag-block times
 refused without their epoch. Each format is written from the example's NMEA and must give exactly the
 density of the same positions in CSV."""
 

@@ -1,5 +1,6 @@
-"""The route chosen with its surfacings (docs/DESIGN.md §2.2): candidates further offshore, scored by mission
-time at the budget; the offshore route wins where it saves fixes, the direct one where the detour costs more."""
+"""The route chosen with its surfacings (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres"): candidates
+further offshore, scored by mission time at the budget; the offshore route wins where it saves fixes, the direct one
+where the detour costs more."""
 
 import math
 

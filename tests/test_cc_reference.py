@@ -1,4 +1,4 @@
-"""CC-POMCP against exact constrained optima (issue 9, item 1; issue 20, item 2; docs/DESIGN.md §3.2).
+"""CC-POMCP against exact constrained optima (issue 9, item 1; issue 20, item 2; docs/DESIGN.md, "The exact reference").
 
 The references are `w2l_mission.problems.cmdp_reference`'s. The stochastic one: three legs, each a safe DETOUR
 or a SHORTCUT that fails (cost 1, the run ends, reward -10) with probability 0.2 from BEHIND (+12) and 0.1

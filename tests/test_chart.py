@@ -316,7 +316,7 @@ def test_chart_settings_without_a_chart_are_refused(tmp_path, capsys):
 
 
 def test_the_default_class_table_is_the_documented_one():
-    """docs/DESIGN.md §2.4 lists the table; the code's defaults must be those rows."""
+    """docs/DESIGN.md, "The map from a chart" lists the table; the code's defaults must be those rows."""
     from w2l_mission.s57 import DEFAULT_CLASS_ROLES
 
     design = (Path(__file__).resolve().parent.parent / "docs" / "DESIGN.md").read_text()

@@ -1,5 +1,5 @@
-"""Bathymetry units (issue 21, docs/DESIGN.md §2.4): `[map] depth = { ..., units = "m" | "ft" | "fathom" }`, the
-raster's own unit read from its metadata, feet and fathoms giving the same hazards as metres, and the
+"""Bathymetry units (issue 21, docs/DESIGN.md, "The map from a chart"): `[map] depth = { ..., units = "m" | "ft" |
+"fathom" }`, the raster's own unit read from its metadata, feet and fathoms giving the same hazards as metres, and the
 errors where the unit cannot be known or is contradicted: one line each, no WKT, extents in degrees."""
 
 import numpy as np

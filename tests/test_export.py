@@ -72,7 +72,8 @@ def make_plan() -> MissionPlan:
 
 
 def expected_items(plan: MissionPlan) -> list[dict]:
-    """What ArduSub must receive, per docs/DESIGN.md §7, written out independently of the exporter."""
+    """What ArduSub must receive, per docs/DESIGN.md, "The schedule, its risk and the mission files", written out
+    independently of the exporter."""
     items = []
     for wp in plan.waypoints:
         if wp.action == "surface":

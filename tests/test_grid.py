@@ -243,8 +243,9 @@ def test_training_layout():
 
 
 def test_harbour_is_a_strait_a_lane_and_a_harbour_entrance():
-    """The held-out map (docs/THRESHOLD.md §4): the path goes through the 2-cell strait, crosses the lane in one
-    go of 4 cells, keeps out of the anchorage and enters the basin through its 3-cell entrance."""
+    """The held-out map (docs/THRESHOLD.md, "The search fixed at its causes"): the path goes through the 2-cell strait,
+    crosses the lane in one go of 4 cells, keeps out of the anchorage and enters the basin through its 3-cell
+    entrance."""
     harbour = builtin_scenario("harbour")
     classes, path = harbour.grid.classes, harbour.path
     assert lane_runs(classes, path) == [4]
@@ -259,9 +260,9 @@ def test_harbour_is_a_strait_a_lane_and_a_harbour_entrance():
 
 
 def test_reef_is_an_island_a_lane_a_gap_in_a_reef_and_a_headland():
-    """The held-out map (docs/THRESHOLD.md §4): the path crosses the lane in one go of 3 cells, goes south
-    through the 2-cell gap of the reef that spans the map (land on one side all through it), and passes the
-    headland's tip between it and the map's southern edge."""
+    """The held-out map (docs/THRESHOLD.md, "The search fixed at its causes"): the path crosses the lane in one go of 3
+    cells, goes south through the 2-cell gap of the reef that spans the map (land on one side all through it), and
+    passes the headland's tip between it and the map's southern edge."""
     reef = builtin_scenario("reef")
     classes, path = reef.grid.classes, reef.path
     assert lane_runs(classes, path) == [3]

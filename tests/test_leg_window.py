@@ -1,5 +1,5 @@
-"""The bounded leg passes of the optimum (docs/DESIGN.md §7.1): exact where the DP needs them, a lower bound past
-their window, and each pass no longer than its risk takes to saturate."""
+"""The bounded leg passes of the optimum (docs/DESIGN.md, "The optimal fixed schedule"): exact where the DP needs them,
+a lower bound past their window, and each pass no longer than its risk takes to saturate."""
 
 import math
 

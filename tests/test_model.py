@@ -1,5 +1,5 @@
-"""The AUV model of docs/DESIGN.md §2 on hand-made grids: motion noise, every traversed cell checked, goal in passing,
-move availability, localize, rewards and costs, and the particle belief."""
+"""The AUV model of docs/DESIGN.md, "The model" on hand-made grids: motion noise, every traversed cell checked, goal in
+passing, move availability, localize, rewards and costs, and the particle belief."""
 
 import math
 

@@ -1,7 +1,7 @@
-"""The metric navigation model (docs/DESIGN.md §2.2) against what a mariner expects of it: risk that does not depend
-on the planning cell, cross-track drift in a narrow channel that the paper's cell model cannot see, a cross
-current that sets the vehicle ashore, the planner's own belief agreeing with the schedule's Monte-Carlo, and
-bad navigation settings refused in one line."""
+"""The metric navigation model (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres") against what a mariner
+expects of it: risk that does not depend on the planning cell, cross-track drift in a narrow channel that the paper's
+cell model cannot see, a cross current that sets the vehicle ashore, the planner's own belief agreeing with the
+schedule's Monte-Carlo, and bad navigation settings refused in one line."""
 
 import tomllib
 from dataclasses import replace

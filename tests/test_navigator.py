@@ -1,7 +1,7 @@
-"""The navigator that learns (docs/DESIGN.md §2.2): its Kalman filter of the current and the error rates,
-run by the metric model's own transition, converges on a constant current and is consistent (the normalized
-estimation error squared within its chi-square bounds over many runs); the vehicle that applies its estimate
-is safer on the same schedule; what the optimal schedule's legs assume is what one fix teaches; learning off
+"""The navigator that learns (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres"): its Kalman filter of the
+current and the error rates, run by the metric model's own transition, converges on a constant current and is consistent
+(the normalized estimation error squared within its chi-square bounds over many runs); the vehicle that applies its
+estimate is safer on the same schedule; what the optimal schedule's legs assume is what one fix teaches; learning off
 is the model as it was; an error scale known only as a range is drawn once per run and carried by the state
 and the particles; bad settings are refused in one line."""
 
@@ -174,7 +174,8 @@ def test_what_fixes_before_a_leg_teach_depends_on_the_surface_drift():
     fixes is not wider (the difference is positive semi-definite to a part in 10^4) and one fix after the
     start, what the optimal schedule's legs assume by default, is about the least a schedule with a fix
     there knows. The wind's drift adds noise at every surfacing: with persistent rates eight fixes then teach less
-    than three (docs/DESIGN.md §2.2). `fixed_at` takes a known history where a caller has one."""
+    than three (docs/DESIGN.md, "`metric`: the vehicle's navigation in metres"). `fixed_at` takes a known history where
+    a caller has one."""
     histories = ([40], [25, 40], [10, 25, 40], [5, 10, 15, 20, 25, 30, 35, 40])
     calm = build_auv_model(open_sea(replace(LEARNING, error_rates_persist=1, surface_drift_sigma_m_s=0.0)), CC)
     covariances = [calm.learnt_covariance(h)[2:, 2:] for h in histories]

@@ -1,5 +1,5 @@
 """The optimal fixed schedule against brute force, the certified risk, and the repair of a schedule over budget
-(docs/DESIGN.md §7.1)."""
+(docs/DESIGN.md, "The optimal fixed schedule")."""
 
 import itertools
 import json

@@ -183,7 +183,7 @@ def test_failure_deprivation_and_infinite_budget(tmp_path):
     assert "/map/particles" not in ent  # the record kept none
     steps, values = column(ent["/metrics/risk/c_hat"], "Scalars:scalars")
     assert steps == [1, 3] and [v[0] for v in values] == [0.1, 0.05]
-    # With no finite first budget the threshold falls back to docs/DESIGN.md §6's 10 %.
+    # With no finite first budget the threshold falls back to the 10 % of docs/DESIGN.md, "Metrics".
     assert {v[0] for v in column(ent["/metrics/collision/threshold_pct"], "Scalars:scalars")[1]} == {10.0}
     events = [(s, r["TextLog:level"][0], r["TextLog:text"][0]) for s, r in ent["/events"]["rows"]]
     assert (2, "WARN") in [(s, lvl) for s, lvl, text in events if "every belief particle failed" in text]

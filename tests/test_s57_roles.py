@@ -1,6 +1,6 @@
-"""Every S-57 geometry in its role (issue 21, docs/DESIGN.md §2.4): points and lines of land and hazard classes
-buffered, unsurveyed water a hazard, the chart's own RADIUS, update files applied and a bad one refused in one
-line, each with a cell written by GDAL's own S57 writer."""
+"""Every S-57 geometry in its role (issue 21, docs/DESIGN.md, "The map from a chart"): points and lines of land and
+hazard classes buffered, unsurveyed water a hazard, the chart's own RADIUS, update files applied and a bad one refused
+in one line, each with a cell written by GDAL's own S57 writer."""
 
 from pathlib import Path
 

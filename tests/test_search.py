@@ -1,5 +1,5 @@
-"""The tree search's pieces against docs/DESIGN.md §3's formulas, on hand-made node statistics, and the search as a
-whole on a small AUV grid (lambda bounds, CC-POMCP with an unlimited budget = POMCP, determinism)."""
+"""The tree search's pieces against the formulas of docs/DESIGN.md, "The planners", on hand-made node statistics, and
+the search as a whole on a small AUV grid (lambda bounds, CC-POMCP with an unlimited budget = POMCP, determinism)."""
 
 import math
 from dataclasses import replace
@@ -529,7 +529,7 @@ def test_lambda_is_not_updated_where_the_root_has_no_choice():
 
 
 def test_lambda_is_carried_from_one_real_step_to_the_next():
-    """The planner hands each search the lambda the last one ended with (docs/DESIGN.md §3), through
+    """The planner hands each search the lambda the last one ended with (docs/DESIGN.md, "The planners"), through
     `observe`: where the next root has a single legal action the search leaves lambda alone, so it comes back
     exactly as the last search left it, not as `lambda_init`."""
     params = default_params("cc-pomcp").with_changes(simulations=300, c_hat=0.001)

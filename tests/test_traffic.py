@@ -1,6 +1,6 @@
-"""Traffic as a graded surfacing risk (docs/DESIGN.md §2.5): the density from AIS (CSV and NMEA alike) and from a
-raster, the conversion to a surfacing's risk, that risk in both models' Monte-Carlo counted by cause, nothing
-changed where there is no risk, and bad traffic input refused in one line."""
+"""Traffic as a graded surfacing risk (docs/DESIGN.md, "Traffic: a graded surfacing risk"): the density from AIS
+(CSV and NMEA alike) and from a raster, the conversion to a surfacing's risk, that risk in both models' Monte-Carlo
+counted by cause, nothing changed where there is no risk, and bad traffic input refused in one line."""
 
 import math
 from dataclasses import replace

@@ -1,4 +1,4 @@
-"""The mission file: TOML in, a validated, frozen `Mission` out (docs/DESIGN.md §1, §9).
+"""The mission file: TOML in, a validated, frozen `Mission` out (docs/DESIGN.md, "The job" and "Architecture").
 
 Every value is checked here, once, with its unit, so the stages after this one can trust what they get.
 Unknown keys are refused with the list of allowed ones: a misspelt `cel_size_m` must not quietly fall back
@@ -84,8 +84,8 @@ TRAFFIC_KEYS = ("raster", "scale", "ais", "start", "end", "encounter_m", "vessel
 # An AIS file whose sentences fail their checksum more often than this is refused: a receiver log has a few
 # (collisions on the radio link), a damaged file or a bad link many, and the density would be wrong.
 DEFAULT_MAX_FAILED_SHARE = 0.05
-# The conversion density -> P(a surfacing fails), docs/DESIGN.md §2.5: a vessel passing within
-# `encounter_m` of the surfaced vehicle counts as a collision; vessels move at `vessel_speed_m_s` (10 kn).
+# The conversion density -> P(a surfacing fails), docs/DESIGN.md, "Traffic: a graded surfacing risk": a vessel passing
+# within `encounter_m` of the surfaced vehicle counts as a collision; vessels move at `vessel_speed_m_s` (10 kn).
 DEFAULT_ENCOUNTER_M = 25.0
 DEFAULT_VESSEL_SPEED_M_S = 5.0
 LAYER_TABLE_KEYS = ("path", "layer", "crs", "uncertainty_m")
@@ -116,7 +116,8 @@ class LayerRef:
 
 @dataclass(frozen=True)
 class ChartSources:
-    """The chart-based sources of a real map (docs/DESIGN.md §2.4): S-57 ENC cells and a bathymetry raster.
+    """The chart-based sources of a real map (docs/DESIGN.md, "The map from a chart"): S-57 ENC cells and a bathymetry
+    raster.
 
     `class_roles` is the S-57 class -> role table (`s57.DEFAULT_CLASS_ROLES` with the mission's
     `enc_classes` over it); `depth_positive` says whether the raster holds depths ("down") or elevations
@@ -633,7 +634,7 @@ def _real_mission(check, data, map_table, folder, common) -> Mission:
 
 
 def _chart(check: _Checker, map_table: Mapping[str, Any], folder: Path) -> ChartSources:
-    """`[map] enc`, `depth` and their settings (docs/DESIGN.md §2.4)."""
+    """`[map] enc`, `depth` and their settings (docs/DESIGN.md, "The map from a chart")."""
     enc = _layers(check, map_table["enc"], "map.enc", folder) if "enc" in map_table else ()
     if "enc" in map_table and not enc:
         raise check.error("map.enc", "is an empty list; name at least one ENC cell (.000), or remove the key")
@@ -707,7 +708,7 @@ def _utc(check: _Checker, value: Any, field: str) -> datetime:
 
 def _traffic(check: _Checker, value: Any, folder: Path) -> TrafficRef:
     """`[map.traffic]`: one density source (a raster, or AIS files with their time window) and the
-    conversion's two figures (docs/DESIGN.md §2.4)."""
+    conversion's two figures (docs/DESIGN.md, "The map from a chart")."""
     table = check.table(value, "map.traffic")
     check.keys(table, TRAFFIC_KEYS, "map.traffic")
     if ("raster" in table) == ("ais" in table):

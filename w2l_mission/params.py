@@ -42,7 +42,8 @@ VELOCITY_REFERENCES = ("water", "ground")
 
 @dataclass(frozen=True)
 class NavigationParams:
-    """The vehicle's navigation error and the sea, in physical units (docs/DESIGN.md §2.2, sources of the defaults).
+    """The vehicle's navigation error and the sea, in physical units (docs/DESIGN.md,
+    "`metric`: the vehicle's navigation in metres", sources of the defaults).
 
     The defaults are a small AUV without a Doppler velocity log: dead reckoning from its compass and its speed
     through the water, 2 % of distance travelled per axis, set off its track by a current it does not know

@@ -1,5 +1,5 @@
-"""The S-57 vocabulary the chart import uses (docs/DESIGN.md §2.4): object class acronyms and the default
-table of which class plays which role in the planning grid.
+"""The S-57 vocabulary the chart import uses (docs/DESIGN.md, "The map from a chart"): object class acronyms and the
+default table of which class plays which role in the planning grid.
 
 The class list is GDAL's own `s57objectclasses.csv` (IHO S-57 Edition 3.1 object catalogue, as GDAL ships
 it), so a class name in a mission file is checked against the catalogue the reader uses.
@@ -13,9 +13,9 @@ import os
 from pathlib import Path
 from types import MappingProxyType
 
-# Roles a class can play (docs/DESIGN.md §2.4 has the table). Every geometry a class is charted with is kept in
-# its role: a point or a line is buffered by `point_hazard_radius_m` (or by the feature's own RADIUS where the
-# chart gives one, if larger), since an islet, a pile or a mole charted as a point or line is still there.
+# Roles a class can play (docs/DESIGN.md, "The map from a chart" has the table). Every geometry a class is charted with
+# is kept in its role: a point or a line is buffered by `point_hazard_radius_m` (or by the feature's own RADIUS where
+# the chart gives one, if larger), since an islet, a pile or a mole charted as a point or line is still there.
 # `land`: land (areas as charted); `coastline`: lines burnt into the grid as land (the shore where a land
 # polygon is clipped or missing); `depth_area`: areas whose minimum depth DRVAL1 is compared with the
 # vehicle's transit depth plus the under-keel clearance; `point_hazard`: objects with a sounding VALSOU

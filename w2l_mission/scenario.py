@@ -1,4 +1,5 @@
-"""A scenario: everything the planners need about one mission, built once (docs/DESIGN.md §9, the geo half).
+"""A scenario: everything the planners need about one mission, built once (docs/DESIGN.md, "Architecture", the geo
+half).
 
     mission.toml -> config -> geo.layers -> geo.rasterize (GridMap) -> snap start/goal
                  -> geo.path (Theta*'s straight legs for the metric model, A*'s cells for the paper's) -> direction field
@@ -74,8 +75,8 @@ class Scenario:
     # grid itself) and forecast current ((2, H, W) east, north m/s; None: the constant of `navigation`)
     hazard: np.ndarray | None = field(default=None, repr=False)
     current: np.ndarray | None = field(default=None, repr=False)
-    # `[map.traffic]` on the grid: vessel density and P(a surfacing fails) per cell (docs/DESIGN.md §2.5);
-    # None: no traffic layer, no graded risk
+    # `[map.traffic]` on the grid: vessel density and P(a surfacing fails) per cell (docs/DESIGN.md,
+    # "Traffic: a graded surfacing risk"); None: no traffic layer, no graded risk
     traffic: TrafficLayer | None = field(default=None, repr=False)
     route: np.ndarray | None = field(default=None, repr=False)
 
@@ -275,7 +276,7 @@ def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), end
         stated += [f"chart zone {name} {metres:g} m" for name, metres in
                    sorted({(n, m) for _z, m, n in zones}, key=lambda nm: nm[1])]
         notes.append("the map's accuracy enters the collision check: land grown by " + ", ".join(stated)
-                     + " (docs/DESIGN.md §2.2)")
+                     + " (docs/DESIGN.md, \"`metric`: the vehicle's navigation in metres\")")
     return classes, notes
 
 

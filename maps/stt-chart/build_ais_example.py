@@ -2,9 +2,9 @@
 
 One day (2024-03-01, UTC) of invented vessel tracks off south-west St. Thomas, in the two formats w2l-mission
 reads (maps/stt-chart/AIS.md): the US AIS archive's CSV columns and NMEA 0183 !AIVDM sentences with an NMEA
-4.10 tag block `\\c:UNIX_SECONDS*hh\\` (the time convention of docs/DESIGN.md §2.5). Both hold the same
-positions: each is quantized to AIS's 1/10,000 minute of arc and written with the 6 decimals pyais decodes,
-so the two files give the same density to the last bit.
+4.10 tag block `\\c:UNIX_SECONDS*hh\\` (the time convention of docs/DESIGN.md, "Traffic: a graded surfacing risk"). Both
+hold the same positions: each is quantized to AIS's 1/10,000 minute of arc and written with the 6 decimals pyais
+decodes, so the two files give the same density to the last bit.
 
     python maps/stt-chart/build_ais_example.py     # rewrites both files, identically (seeded)
 
@@ -33,7 +33,7 @@ MS_PER_KNOT = 0.514444
 # (name, transits a day, the lane's lon/lat points, speed m/s, spread across the lane m, AIS class, report s,
 #  vessel type, hours UTC in which transits start)
 # A lane ends off the map or at a landing (on land): a vessel's last report is held for up to 10 minutes
-# (docs/DESIGN.md §2.5), which in the water would make a busy spot of a lane's mere end.
+# (docs/DESIGN.md, "Traffic: a graded surfacing risk"), which in the water would make a busy spot of a lane's mere end.
 LANES = [
     ("EXAMPLE SHIP", 10, [(-65.020, 18.3245), (-64.935, 18.3255)], 6.0, 60.0, "A", 10.0, 70, (0, 24)),
     ("EXAMPLE DIVE BOAT", 40, [(-65.020, 18.3365), (-64.9775, 18.3432)], 3.0, 40.0, "B", 30.0, 37, (11, 23)),

@@ -21,7 +21,7 @@ def register(subparsers, help_text: str) -> None:
     parser.add_argument("--planner", choices=list(PLAN_PLANNERS), default="cc-pomcp",
                         help="planner or named configuration for the schedule (default cc-pomcp, the whole-mission "
                              "bound; cc-pomcp-paper is the paper's configuration; optimal is the fewest fixes for "
-                             "the budget, docs/DESIGN.md §7.1)")
+                             "the budget, docs/DESIGN.md, \"The optimal fixed schedule\")")
     parser.add_argument("--seed", default="0", help="seed of every random draw (default 0)")
     parser.add_argument("--runs", default="1000",
                         help="simulated executions for the Monte-Carlo risk estimate (default 1000); doubled "

@@ -1,4 +1,4 @@
-"""`w2l study -o OUTDIR`: the planner comparison study (docs/DESIGN.md §6) over environments and configurations.
+"""`w2l study -o OUTDIR`: the planner comparison study (docs/DESIGN.md, "Metrics") over environments and configurations.
 
     w2l study -o study/                                   # the paper's: 5 planners x 4 environments x 100 runs
     w2l study --envs tunnel --planners cc-pomcp pomcp --runs 20 --simulations 500 -o quick/

@@ -1,7 +1,7 @@
 """Mission-file exporters: a `MissionPlan` (the fixed surfacing schedule) to files vehicle and GIS software load.
 
-See docs/DESIGN.md §7. `write_all(plan, outdir)` writes plan.geojson, plan.plan, plan.waypoints, plan.gpx,
-plan.kml and plan.csv, each atomically.
+See docs/DESIGN.md, "The schedule, its risk and the mission files". `write_all(plan, outdir)` writes plan.geojson,
+plan.plan, plan.waypoints, plan.gpx, plan.kml and plan.csv, each atomically.
 """
 
 from w2l_mission.export.plan_model import ACTIONS, MissionPlan, PlanWaypoint

@@ -1,4 +1,4 @@
-"""Writers for the mission files of docs/DESIGN.md §7.
+"""Writers for the mission files of docs/DESIGN.md, "The schedule, its risk and the mission files".
 
 Each `write_X(plan, path)` renders the whole file in memory first and then writes it through
 `w2l_mission.outputs` (temporary name beside the destination, then a rename), so an interrupted export

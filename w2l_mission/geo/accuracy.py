@@ -1,4 +1,4 @@
-"""The map's own accuracy in the collision check (docs/DESIGN.md §2.2 "The map's accuracy").
+"""The map's own accuracy in the collision check (docs/DESIGN.md, "The map's accuracy").
 
 A map layer's features are where its maker put them, give or take its positional accuracy: a layer table's
 `uncertainty_m` (the mission states it; GSHHG's for St. Thomas is in missions/stt.toml with its source), and for

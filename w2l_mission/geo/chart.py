@@ -1,5 +1,5 @@
-"""The map as a mariner reads it (docs/DESIGN.md §2.4): S-57 ENC cells and a bathymetry raster, turned into
-the same roles as the vector layers (land, no-surface) plus grounding hazards, which block like land.
+"""The map as a mariner reads it (docs/DESIGN.md, "The map from a chart"): S-57 ENC cells and a bathymetry raster,
+turned into the same roles as the vector layers (land, no-surface) plus grounding hazards, which block like land.
 
 An ENC cell is read through GDAL's S57 driver (pyogrio), with its update files applied (`UPDATES=APPLY`) and
 each checked to have been: GDAL skips a corrupt one silently. Each object class plays the role the mission's

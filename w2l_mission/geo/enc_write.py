@@ -1,4 +1,4 @@
-"""Writing small S-57 ENC cells (`.000`) with GDAL's own S57 writer (docs/DESIGN.md §2.4).
+"""Writing small S-57 ENC cells (`.000`) with GDAL's own S57 writer (docs/DESIGN.md, "The map from a chart").
 
 For the tests and for the example chart in `maps/stt-chart/`, not for charts to navigate by. Why not
 pyogrio: GDAL's S57 driver creates every object-class layer when it creates the file and then refuses

@@ -17,7 +17,7 @@ LAND = 1
 NO_SURFACE = 2
 CLASS_NAMES = {WATER: "water", LAND: "land", NO_SURFACE: "no-surface"}
 # What makes a LAND cell of a chart-based map a grounding hazard (`GridMap.hazards`; 0: land or none):
-# the models only need LAND, the picture and the summary tell them apart (docs/DESIGN.md §2.4).
+# the models only need LAND, the picture and the summary tell them apart (docs/DESIGN.md, "The map from a chart").
 SHALLOW = 1         # water shallower than transit depth + under-keel clearance (chart depth area, bathymetry)
 POINT_HAZARD = 2    # a charted rock, wreck, obstruction or fixed structure (pile, beacon, light), with its radius
 NO_DEPTH_DATA = 3   # unknown depth (no bathymetry data here, or a chart's unsurveyed area): planned as a hazard

@@ -1,4 +1,5 @@
-"""Reading the mission's vector map layers (docs/DESIGN.md §9: geo.layers): read, check, repair, reproject, clip.
+"""Reading the mission's vector map layers (docs/DESIGN.md, "Architecture": geo.layers): read, check, repair, reproject,
+clip.
 
 Formats: GeoJSON, Shapefile (also zipped), GeoPackage, KML/KMZ and FlatGeobuf, all through pyogrio (GDAL) and
 shapely; geopandas is not needed. Each layer has a role: `land` and `no_surface` are areas (polygons),

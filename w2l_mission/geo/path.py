@@ -1,4 +1,4 @@
-"""The waypoint path and the direction field the low-level planner steers by (docs/DESIGN.md §2).
+"""The waypoint path and the direction field the low-level planner steers by (docs/DESIGN.md, "The model").
 
 The path is a 4-connected sequence of navigable cells from start to goal, found by A* with a cost that keeps
 it clear of land, or given by the user as a line. The direction field gives, for every navigable cell, the

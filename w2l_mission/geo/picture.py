@@ -1,4 +1,5 @@
-"""Pictures of the planning grid (docs/DESIGN.md §8): land, no-surface zones, traffic density, path, start and goal.
+"""Pictures of the planning grid (docs/DESIGN.md, "Review"): land, no-surface zones, traffic density, path, start and
+goal.
 
 `draw_map(ax, grid, ...)` draws on a caller's axes in the grid's own coordinates (projected metres, or the
 synthetic grid's cell units), so later figures (the plan with numbered surfacing points, the study's
@@ -110,7 +111,8 @@ def _scale_bar(ax, grid: GridMap) -> None:
 
 def draw_traffic(ax, grid: GridMap, traffic) -> None:
     """The traffic layer's density over the water (not over land or a no-surface zone, whose classes say more),
-    shaded with a colour bar in vessels per km2 that also reads as the surfacing risk (docs/DESIGN.md §2.5)."""
+    shaded with a colour bar in vessels per km2 that also reads as the surfacing risk (docs/DESIGN.md,
+    "Traffic: a graded surfacing risk")."""
     density = np.where((grid.classes == WATER) & (traffic.density > 0), traffic.density, np.nan)
     if not np.isfinite(density).any():
         return

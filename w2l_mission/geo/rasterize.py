@@ -1,5 +1,5 @@
-"""Vector layers -> the planning grid (docs/DESIGN.md §2, §9: geo.grid) and its memory guard (the grid's
-GeoTIFF is written by `export.grid_files`).
+"""Vector layers -> the planning grid (docs/DESIGN.md, "The model" and "Architecture": geo.grid) and its memory guard
+(the grid's GeoTIFF is written by `export.grid_files`).
 
 Rasterizing is conservative on purpose: a cell is LAND if land touches it anywhere (`all_touched=True`), not
 only if land covers its centre, because a path through a cell that is half land would run the vehicle

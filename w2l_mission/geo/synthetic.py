@@ -1,4 +1,5 @@
-"""The study's synthetic grids (docs/DESIGN.md §5), kept as readable ASCII files in `missions/envs/`.
+"""The study's synthetic grids (docs/DESIGN.md, "The environments of the study"), kept as readable ASCII files in
+`missions/envs/`.
 
 One character per cell, one line per grid row, row 0 at the top (north):
 

@@ -1,4 +1,4 @@
-"""Vessel traffic as a graded surfacing risk (docs/DESIGN.md §2.5).
+"""Vessel traffic as a graded surfacing risk (docs/DESIGN.md, "Traffic: a graded surfacing risk").
 
 A surfaced AUV is a small, low object that ships do not see on radar; the risk of a surfacing grows with the
 traffic where it happens. `[map.traffic]` gives the density of vessels per cell in one of two ways:

@@ -1,4 +1,4 @@
-"""The route chosen with its surfacings (docs/DESIGN.md §2.2 "Route and decisions"): candidate routes further
+"""The route chosen with its surfacings (docs/DESIGN.md, "Route and decisions"): candidate routes further
 and further offshore, each scored by what the user pays for it, the mission time at the budget.
 
 The shortest route along a shore needs fixes where the longer one offshore may need none: on St. Thomas nearly
@@ -79,7 +79,8 @@ def candidates_markdown(route: dict) -> list[str]:
     """report.md's section from `RouteChoice.to_json()`: the candidates' table and which one was chosen."""
     lines = ["## Route: the candidates, by mission time at the budget", "",
              f"{route['why']} Mission time: the route at the vehicle's speed plus the optimum's surfacings, each "
-             "to the surface, the GPS-fix hold and down again (docs/DESIGN.md §2.2).", "",
+             "to the surface, the GPS-fix hold and down again (docs/DESIGN.md, "
+             "\"`metric`: the vehicle's navigation in metres\").", "",
              "| route | clearance | length | turns | fixes at the budget | P(failure) | mission time | |",
              "|---|---|---|---|---|---|---|---|"]
     for k, c in enumerate(route["candidates"]):

@@ -1,5 +1,5 @@
 """The fewest surfacings for the budget: leg risks, the optimal fixed schedule and a certified risk
-(docs/DESIGN.md §7.1).
+(docs/DESIGN.md, "The optimal fixed schedule").
 
 After a fix the vehicle knows where it is (up to the GPS error) and its dead-reckoning error restarts, so a
 fixed schedule splits the mission into legs between fixes. `leg_risks` estimates, on the model's own compiled
@@ -11,9 +11,9 @@ decision point it passes, whether a surfacing there would fail (a copy of the st
 
 `optimal_schedules` is then a DP over (decision point, fixes so far) maximizing prod(1 - r) over the legs: for
 every number of fixes k, the schedule of k fixes with the least estimated risk. It assumes the legs
-independent given a fix, which the models are not exactly (stated in DESIGN §7.1): every leg starts at the
-decision point itself, with the run's errors drawn afresh. So the DP's choice is verified with the full
-Monte-Carlo of `plan.schedule.estimate_risk` (`certify`), and the verified number is the one reported.
+independent given a fix, which the models are not exactly (stated in docs/DESIGN.md, "The optimal fixed schedule"):
+every leg starts at the decision point itself, with the run's errors drawn afresh. So the DP's choice is verified with
+the full Monte-Carlo of `plan.schedule.estimate_risk` (`certify`), and the verified number is the one reported.
 
 `certify` decides "within budget" on the upper end of the 95 % Clopper-Pearson interval, doubling the
 executions until the interval lies on one side of c_hat or a stated maximum is reached ("undecided").
@@ -240,9 +240,9 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
     r(i -> j) is estimated as by an unbounded pass, from as many executions; beyond e it is the lower bound
     r(i -> e)'s travel part (failing before e), at least `saturation`. A schedule with a leg past its window
     is therefore estimated at or above `saturation`, so for every k whose best schedule the unbounded DP
-    estimates under `saturation`, the bounded DP finds the same optimisation's answer (docs/DESIGN.md §7.1).
-    Each pass costs the distance its risk takes to saturate, not the rest of the route: the passes grow with
-    the route, not with its square."""
+    estimates under `saturation`, the bounded DP finds the same optimisation's answer (docs/DESIGN.md,
+    "The optimal fixed schedule"). Each pass costs the distance its risk takes to saturate, not the rest of the route:
+    the passes grow with the route, not with its square."""
     candidates = fix_candidates(scenario, auv, n_points)
     max_steps = step_limit(n_points, max_steps)
     simulator = simulator_of(auv)

@@ -90,8 +90,8 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
 
 
 def _traffic_json(scenario) -> dict | None:
-    """The graded surfacing risk of `[map.traffic]` (docs/DESIGN.md §2.5): where it came from, the conversion's
-    figures and the risk along the map's water, or None without a traffic layer."""
+    """The graded surfacing risk of `[map.traffic]` (docs/DESIGN.md, "Traffic: a graded surfacing risk"): where it came
+    from, the conversion's figures and the risk along the map's water, or None without a traffic layer."""
     layer = getattr(scenario, "traffic", None)
     if layer is None:
         return None
@@ -280,7 +280,7 @@ def _closing_lines(report: dict) -> list[str]:
                  f"{nominal['cumulative_collision_pct']:.1f} %.", ""]
     else:
         lines = ["The schedule is the optimal fixed schedule (no search, no nominal run): the DP over the leg "
-                 "risks, verified by the full Monte-Carlo (docs/DESIGN.md §7.1).", ""]
+                 "risks, verified by the full Monte-Carlo (docs/DESIGN.md, \"The optimal fixed schedule\").", ""]
     return [*lines, "Files: " + ", ".join(f"`{name}`" for name in report["files"].values()) + ".", "",
             "Approximate map data: not for navigation.", ""]
 
@@ -330,9 +330,11 @@ def _tradeoff_lines(report: dict) -> list[str]:
              f"Budget {_pct(report['budget']['c_hat'])}. Leg risks from {optimum['leg_risks']['runs_per_pass']} "
              "executions per decision point; the DP's estimate assumes legs independent given a fix"
              + (", each starting with what one fix at its decision point teaches the navigator (the legs of a "
-                "learning navigator share what every earlier fix taught, docs/DESIGN.md §2.2)"
+                "learning navigator share what every earlier fix taught, docs/DESIGN.md, "
+                "\"`metric`: the vehicle's navigation in metres\")"
                 if report["navigation"].get("learn_from_fixes") else "")
-             + "; the Monte-Carlo column is the full simulation of that schedule (docs/DESIGN.md §7.1). Also in "
+             + "; the Monte-Carlo column is the full simulation of that schedule (docs/DESIGN.md, "
+             "\"The optimal fixed schedule\"). Also in "
              "`tradeoff.png`.", "",
              "| fixes | DP estimate | Monte-Carlo P(failure) | 95 % interval | executions | verdict | |",
              "|---|---|---|---|---|---|---|"]
@@ -344,7 +346,8 @@ def _tradeoff_lines(report: dict) -> list[str]:
         if row["fixes"] == chosen:
             mark.append("exported" if row["schedule"] == report["schedule"]["decision_points"]
                         else f"exported schedule: {_pct(report['risk']['p_fail'])}")
-        # a leg past its bounded pass makes the DP's estimate a lower bound (docs/DESIGN.md §7.1)
+        # a leg past its bounded pass makes the DP's estimate a lower bound (docs/DESIGN.md,
+        # "The optimal fixed schedule")
         dp = ("" if row.get("dp_exact", True) else "≥ ") + _pct(row["p_fail_dp"])
         lines.append(f"| {row['fixes']} | {dp} | {_pct(row['p_fail'])} | {_pct(a)} - {_pct(b)} | "
                      f"{row['runs']} | {row['verdict'] or '-'} | {', '.join(mark)} |")

@@ -1,4 +1,4 @@
-"""A fixed surfacing schedule and its Monte-Carlo risk (docs/DESIGN.md §7).
+"""A fixed surfacing schedule and its Monte-Carlo risk (docs/DESIGN.md, "The schedule, its risk and the mission files").
 
 A vehicle without an onboard planner gets a list of waypoints and surfaces at some of them. The schedule
 comes from running a planner along the *nominal* outcome (every move goes exactly as commanded, so each fix

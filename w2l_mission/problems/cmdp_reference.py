@@ -1,5 +1,5 @@
-"""Small constrained MDPs whose exact constrained optimum is known: the references for CC-POMCP (docs/DESIGN.md
-§3.2).
+"""Small constrained MDPs whose exact constrained optimum is known: the references for CC-POMCP (docs/DESIGN.md,
+"The exact reference").
 
 The stochastic one (`reference_cmdp`) is a transit of `horizon` legs (3 by default). On every leg the vehicle
 takes a DETOUR (safe) or a SHORTCUT past a hazard, which fails with a probability q: a failure costs 1 and

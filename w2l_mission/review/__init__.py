@@ -1,4 +1,4 @@
-"""Review of a plan or a simulated run: a Rerun recording (`.rrd`) and a way to open it (docs/DESIGN.md §8)."""
+"""Review of a plan or a simulated run: a Rerun recording (`.rrd`) and a way to open it (docs/DESIGN.md, "Review")."""
 
 from w2l_mission.review.rerun_review import (
     DEFAULT_VIEWER_URL,

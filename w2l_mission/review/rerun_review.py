@@ -1,4 +1,4 @@
-"""A Rerun recording of one run along a mission, and opening it in the viewer (docs/DESIGN.md §8).
+"""A Rerun recording of one run along a mission, and opening it in the viewer (docs/DESIGN.md, "Review").
 
 What the `.rrd` holds. Timeline `step`: frame k shows the state before step k of the RunRecord (frame T, the
 final state) and the metrics of step k, the decision taken from that state. Static entities carry no time.
@@ -18,7 +18,7 @@ final state) and the metrics of step k, the decision taken from that state. Stat
     /metrics/risk/failed_fraction Scalars: fraction of the belief's particles that failed at the step
     /metrics/risk/c_hat           Scalars: the cost budget the step was planned under (finite values only)
     /metrics/lambda               Scalars: CC-POMCP's Lagrange multiplier after the step's search
-    /metrics/collision/cumulative_pct  Scalars: sum of failed fractions so far, in percent (docs/DESIGN.md §6)
+    /metrics/collision/cumulative_pct  Scalars: sum of failed fractions so far, in percent (docs/DESIGN.md, "Metrics")
     /metrics/collision/threshold_pct   Scalars: 100 * the first step's c_hat (10 % where not finite)
     /metrics/planning_time_s      Scalars: seconds the planner took for the step
     /events                       TextLog: surfacings (INFO), all-particles-failed (WARN), failure (ERROR), goal

@@ -1,4 +1,4 @@
-"""The study's figures (docs/DESIGN.md §8), each as PNG and PDF, from the per-cell metrics.
+"""The study's figures (docs/DESIGN.md, "Review"), each as PNG and PDF, from the per-cell metrics.
 
 - failure_rates: physical failure rate per environment and planner, stacked by cause;
 - collision: cumulative collision percentage, mean ± std over runs, with the 10 % threshold line;

@@ -1,4 +1,5 @@
-"""The study's metrics (docs/DESIGN.md §6), per environment and planner configuration, from the results file's lines.
+"""The study's metrics (docs/DESIGN.md, "Metrics"), per environment and planner configuration, from the results file's
+lines.
 
 Each line of `results.jsonl` is one run's summary (see `study.record_summary`); the metrics are pure
 functions of those lines, sorted first, so a study computed in any order, resumed or run on a cluster gives

@@ -1,4 +1,4 @@
-"""The contract between the generic solver and a problem (docs/DESIGN.md §3.1).
+"""The contract between the generic solver and a problem (docs/DESIGN.md, "The solver's interface").
 
 A problem plugs in as three compiled functions over a numeric state and two parameter arrays (`mi` int64,
 `mf` float64) that the solver passes through untouched:
@@ -20,10 +20,10 @@ dispatcher is refused by the cache ("dynamic globals"). A `FunctionType` argumen
 search is compiled once, cached once and shared by every problem; the price is an indirect call (~50 ns),
 which is why the rollout is one call rather than one call per rollout step.
 
-Two more signatures serve the simulators beyond the search (a fixed schedule's Monte-Carlo, docs/DESIGN.md §7):
-`SIM_STEP_SIG` is `step` with the failure cause as a fifth value, `PROGRESS_SIG` tells how far along its
-route a state is (a waypoint index). `SIMULATOR_T` packs what those simulators fly (`sim_step`, `legal`,
-`progress` and the two parameter arrays) into one argument.
+Two more signatures serve the simulators beyond the search (a fixed schedule's Monte-Carlo, docs/DESIGN.md,
+"The schedule, its risk and the mission files"): `SIM_STEP_SIG` is `step` with the failure cause as a fifth value,
+`PROGRESS_SIG` tells how far along its route a state is (a waypoint index). `SIMULATOR_T` packs what those simulators
+fly (`sim_step`, `legal`, `progress` and the two parameter arrays) into one argument.
 
 The other half of the contract is the policy's (`Policy` below): whatever decides a real step -- the online
 planner, a static baseline, a fixed schedule -- is asked `decide(belief, state)` and told

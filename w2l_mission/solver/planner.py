@@ -30,8 +30,8 @@ TOLERANCES = {"stderr": TOLERANCE_STDERR, "ucb": TOLERANCE_UCB}
 
 
 def lambda_max(params: PlannerParams, r_min: float, r_max: float) -> float:
-    """The bound on lambda (docs/DESIGN.md §3): the range of a simulation's return over the Slater margin tau
-    (tau defaulting to c_hat), as in Lee et al. (2018)'s lambda* <= (V_R_max - V_R_min) / tau.
+    """The bound on lambda (docs/DESIGN.md, "The planners"): the range of a simulation's return over the Slater margin
+    tau (tau defaulting to c_hat), as in Lee et al. (2018)'s lambda* <= (V_R_max - V_R_min) / tau.
 
     A simulation has at most `depth` horizon steps, discounted, and `steps_cap(depth)` others, each worth at most
     (R_max - R_min): the range is (R_max - R_min) (sum_{k<depth} gamma^k + 2 depth + 1), finite for gamma = 1.
@@ -74,8 +74,8 @@ class OnlinePlanner:
         self.constrained = params.name == "cc-pomcp"
         self.lam = float(params.search.lambda_init) if self.constrained else 0.0
         self.c_hat = float(params.search.c_hat)
-        # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md §3); the paper's
-        # horizon in steps is its depth as given.
+        # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md, "The planners"); the
+        # paper's horizon in steps is its depth as given.
         self.depth = (max(int(params.search.depth), int(problem.min_depth)) if params.search.horizon == "moves"
                       else int(params.search.depth))
         lam_bound = (lambda_max(params.with_changes(depth=self.depth), problem.r_min, problem.r_max)

@@ -1,4 +1,4 @@
-"""Monte-Carlo tree search over action-observation histories: POMCP and CC-POMCP (docs/DESIGN.md §3).
+"""Monte-Carlo tree search over action-observation histories: POMCP and CC-POMCP (docs/DESIGN.md, "The planners").
 
 The search knows nothing about the AUV: a problem plugs in through `w2l_mission.solver.interface`.
 
@@ -12,13 +12,13 @@ of a linked list of its children, one per observation (a move has a single child
 one per observed cell), which the root values walk; the walk down the tree finds a child by (node, action,
 observation) in an open-addressing table (`child_table_size`). States are not stored in the nodes: every
 simulation draws its start state from the root particles (POMCP's root sampling) and the belief between real
-steps is kept by the problem's particle filter (docs/DESIGN.md §2), so the tree is rebuilt at every real step
+steps is kept by the problem's particle filter (docs/DESIGN.md, "The model"), so the tree is rebuilt at every real step
 while lambda is carried over by the caller. Where no action can be chosen (the problem allows none at the
 root), the search says so by its status instead of returning an action.
 
 The small pieces (UCB choice, root mixture and its tolerance widths, lambda and budget updates, the greedy
 root values, the bracket of the multiplier they are computed for) are separate compiled functions so that
-they can be tested against docs/DESIGN.md §3's formulas on hand-made statistics.
+they can be tested against the formulas of docs/DESIGN.md, "The planners" on hand-made statistics.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def borrowed(typingctx, array):
     return array(array), codegen
 
 
-# --- the pieces of docs/DESIGN.md §3 ----------------------------------------------------------------------------
+# --- the pieces of docs/DESIGN.md, "The planners" ---------------------------------------------------------------------
 def ucb_tables(simulations: int) -> tuple[np.ndarray, np.ndarray]:
     """The UCB bonus's two factors for every count a search of `simulations` can reach: sqrt(ln(n + 1)) and
     1/sqrt(n) (1 at n = 0, never used). Looked up instead of computed, they save a log and two roots per step
@@ -207,7 +207,7 @@ def update_lambda(lam, q_c_played, c_hat, alpha, lam_max, schedule, n):
 
 @njit(cache=True, nogil=True)
 def update_c_hat(c_hat, c_t, gamma, mixed, p_played, q_c_other):
-    """The budget after a real step with immediate cost c_t (docs/DESIGN.md §3), for the run that goes on.
+    """The budget after a real step with immediate cost c_t (docs/DESIGN.md, "The planners"), for the run that goes on.
 
     The constraint is on the expected cost of the rest: c_hat >= c_t + (1 - c_t) gamma c_hat', where a cost
     is the probability of failing (a failure ends the run and spends nothing after it), so the surviving
@@ -404,11 +404,11 @@ def greedy_root_values(tree, n_nodes, horizon_mask, gamma, lam, root_qr, root_qc
     exploration on the scale of the returns' range, a node's visits stay close to even (the root's are about
     55/45), so the most visited action is nearly a coin toss between continuations, and a subtree that would
     surface before the next turn is valued half the time as if it drove on blind -- which makes putting a fix
-    off look worse than taking it now (docs/THRESHOLD.md §4 has the measurements). N(h, a) Q(h, a) sums a's
-    immediate rewards, plus g_a (g_a = gamma for a horizon step, else 1) times the continuations: the leaves
-    of the simulations that ended at (h, a), and for each child c the returns backed up through it, N(c) times
-    its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c). Replacing those by N(c) V(c) gives
-    Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running means are all it needs. Children are
+    off look worse than taking it now (docs/THRESHOLD.md, "The search fixed at its causes" has the measurements).
+    N(h, a) Q(h, a) sums a's immediate rewards, plus g_a (g_a = gamma for a horizon step, else 1) times the
+    continuations: the leaves of the simulations that ended at (h, a), and for each child c the returns backed up
+    through it, N(c) times its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c). Replacing those by N(c) V(c)
+    gives Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running means are all it needs. Children are
     created after their parents, so one pass from the last node back to the root suffices.
     """
     node_n, n_ha, q_r, q_c = tree.node_n, tree.n_ha, tree.q_r, tree.q_c
@@ -474,7 +474,7 @@ def best_root_cost(n_ha, root_qr, root_qc, legal_mask, lam):
 @njit(cache=True, nogil=True)
 def bracket_multiplier(tree, n_nodes, settings, lam, resolution, c_hat, root_qr, root_qc):
     """The multiplier of the tree's own values, bracketed: (lam_hi, width), with the root's values under lam_hi
-    left in `root_qr`, `root_qc` (docs/DESIGN.md §3).
+    left in `root_qr`, `root_qc` (docs/DESIGN.md, "The planners").
 
     The search's lambda is set by the running means at the root, which average in the subtree's exploration,
     while the policy is computed from the greedy values (`greedy_root_values`); where the returns have no

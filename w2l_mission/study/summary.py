@@ -42,7 +42,8 @@ def summary_markdown(result: StudyResult, command: str | None = None) -> str:
               f"- runs per cell: {spec.runs}; study seed: {spec.seed}"]
     overrides = {k: v for k, v in (("simulations", spec.simulations), ("particles", spec.particles)) if v is not None}
     lines.append(f"- overrides: {', '.join(f'{k} = {v}' for k, v in overrides.items())}" if overrides
-                 else "- parameters: each mission's (the defaults of docs/DESIGN.md §3; cc-pomcp-paper the paper's)")
+                 else "- parameters: each mission's (the defaults of docs/DESIGN.md, \"The planners\"; "
+                      "cc-pomcp-paper the paper's)")
     sessions = result.sessions
     lines.append(f"- wall time of the runs: {_duration(result.total_wall_s)}"
                  + (f" on {sessions[0]['executor']}" if len(sessions) == 1 else
