@@ -189,12 +189,12 @@ def test_timeout_and_lambda_bounds_over_a_run(lanes_grid):
 
 
 def _grid_model(lanes_grid, planner, model):
-    from w2l_mission.problems.auv import with_route_horizon
-    from w2l_mission.problems.auv.grid import build_model
+    from w2l_mission.problems.auv.builders import with_route_horizon
+    from w2l_mission.problems.auv.grid.builder import build_grid_model
 
     classes, path, direction = lanes_grid
     path = np.asarray(path, np.int64)
-    return with_route_horizon(build_model(classes, direction, path[-1], model, fast(planner), 1.0, path=path),
+    return with_route_horizon(build_grid_model(classes, direction, path[-1], model, fast(planner), 1.0, path=path),
                               classes, 1.0)
 
 

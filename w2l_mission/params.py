@@ -194,8 +194,8 @@ class AuvRewards:
 
     The paper's rewards (+100 on arrival, -100 on failure, -3 a fix) with the goal's reward moved into the
     failure's: with gamma = 1 the same objective over whole missions (the shaping by the potential "an active
-    vehicle is worth r_goal", Ng, Harada & Russell 1999), but a look-ahead cut short no longer pays only the
-    runs that arrive within it."""
+    vehicle is worth r_goal", Ng, Harada & Russell 1999), but a look-ahead cut short does not pay only the
+    runs that arrive within it, as +100 on arrival does."""
 
     r_goal: float = 0.0
     r_localize: float = -3.0

@@ -10,9 +10,10 @@ from __future__ import annotations
 import json
 import math
 import sys
+
 from w2l_mission.commands._options import add_mission_argument, whole_number
 from w2l_mission.errors import input_error
-from w2l_mission.params import ONLINE_PLANNERS, check_planner_params, minimum_of, planner_entry
+from w2l_mission.params import ONLINE_PLANNERS, minimum_of, planner_entry
 from w2l_mission.sim.configs import CONFIGS
 
 
@@ -38,12 +39,8 @@ PARAMETER_OPTIONS = {"simulations": "--simulations", "particles": "--particles",
                      "c_hat": "--c-hat"}
 
 
-def overridden_params(scenario, args):
-    """The base planner and its parameters: the mission's, the configuration's, then the command-line
-    overrides, checked by the parameters' own rules (`params.check_planner_params`)."""
-    from w2l_mission.sim.configs import scenario_params
-
-    config, params = scenario_params(scenario, args.planner)
+def parameter_changes(args) -> dict:
+    """The planner parameters the options set, each checked as a number here and by its rule in the job."""
     changes = {}
     for name in ("simulations", "particles", "depth"):
         value = whole_number(getattr(args, name), PARAMETER_OPTIONS[name], minimum_of(name))
@@ -54,10 +51,7 @@ def overridden_params(scenario, args):
             changes["c_hat"] = float(args.c_hat)
         except ValueError:
             raise input_error("--c-hat", None, f"expected a number, got {args.c_hat!r}") from None
-    if changes:
-        params = check_planner_params(params.with_changes(**changes),
-                                      field_name=lambda key: PARAMETER_OPTIONS.get(key, key))
-    return config.planner, params
+    return changes
 
 
 def summary(record, params, label: str | None = None) -> list[str]:
@@ -85,23 +79,16 @@ def summary(record, params, label: str | None = None) -> list[str]:
 
 
 def handle(args) -> int:
-    from w2l_mission.scenario import load_scenario, resolve_mission
-    from w2l_mission.sim.run import run_scenario
+    from w2l_mission.app.run import RunRequest, simulate_run
 
-    seed = whole_number(args.seed, "--seed", 0)
-    max_steps = whole_number(args.max_steps, "--max-steps", 1)
-    from w2l_mission.sim.configs import get_config
-
-    get_config(args.planner, "--planner")  # an unknown name fails before the map is built
-    scenario = load_scenario(resolve_mission(args.mission))
-    for note in scenario.notes:
-        print(f"note: {note}", file=sys.stderr)
-    planner, params = overridden_params(scenario, args)
-    record = run_scenario(scenario, planner, seed=seed, params=params, max_steps=max_steps)
+    request = RunRequest(mission=args.mission, planner=args.planner, seed=whole_number(args.seed, "--seed", 0),
+                         max_steps=whole_number(args.max_steps, "--max-steps", 1), changes=parameter_changes(args),
+                         source_of=lambda key: PARAMETER_OPTIONS.get(key, key))
+    outcome = simulate_run(request, note=lambda text: print(f"note: {text}", file=sys.stderr))
     if args.json:
-        json.dump(record.to_json(), sys.stdout)
+        json.dump(outcome.record.to_json(), sys.stdout)
         sys.stdout.write("\n")
     else:
-        for line in summary(record, params, args.planner):
+        for line in summary(outcome.record, outcome.params, args.planner):
             print(line)
     return 0

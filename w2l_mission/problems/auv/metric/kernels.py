@@ -29,7 +29,8 @@ where the route last keeps `goal_radius_m` from land (`end_with_standoff`), not 
 localize: a surfacing fails with its risk at the true position (`surfacing_risk`): 1 in a no-surface zone
 (no-surface), the traffic's p of the planning cell elsewhere (traffic, docs/DESIGN.md, "Traffic"), decided by a
 uniform draw made only where 0 < p < 1 (the true vehicle maps its otherwise unused random-walk normal to
-one), so that without traffic every stream is as before. On the surface the
+one), so that a map without traffic draws no extra uniform and keeps the traffic-free model's streams. On the
+surface the
 vehicle drifts with the current and the wind for the hold and the ascent/descent time (grounding there
 fails too); the fix at the end is the true position plus the GPS error; the dead-reckoned position is reset
 to it and the error rates are drawn anew (the "% of distance travelled" spec is the error accumulated since
