@@ -3,10 +3,9 @@ through `solver.interface.Problem`, and the AUV models (paper-grid, metric, metr
 through `problems.auv.contract.AuvModel`, on small maps.
 
 Every problem: the legal mask is never empty on a state an episode reaches, a rollout is bounded by its steps,
-the same seed gives the same result. A model whose state records the end of a run (the AUV models: its status)
-also makes a step from a terminal state a no-op; Tiger's and the CMDP's states do not record it (their
-episodes end where the step says so, and the solver never steps past that), so for them the check is that
-every episode reports its end within its bound.
+the same seed gives the same result, and a step from a terminal state is a no-op: it ends at once, pays and
+costs nothing and leaves the state as it was (the AUV models' status, Tiger's open door, the CMDP's failure
+position or its horizon record the end). Every episode of a check problem also reports its end within its bound.
 """
 
 from dataclasses import replace
@@ -136,6 +135,23 @@ def test_an_episode_of_a_check_problem_reports_its_end_within_its_bound(name, pr
     for seed in range(20):
         _states, results, ended = episode(problem, start, seed, bound)
         assert ended and len(results) <= bound, (name, seed)
+
+
+@pytest.mark.parametrize("name, problem, start, bound", check_problems(), ids=[p[0] for p in check_problems()])
+def test_a_step_from_a_check_problems_terminal_state_is_a_no_op(name, problem, start, bound):
+    for seed in range(20):
+        seed_numba(seed)
+        rng = np.random.default_rng(seed)
+        state = np.array(start, STATE_DTYPE)
+        while not problem.step(state, int(rng.integers(problem.n_actions)), problem.mi, problem.mf)[3]:
+            pass
+        for action in range(problem.n_actions):
+            before = state.copy()
+            reward, cost, _observation, terminal = problem.step(state, action, problem.mi, problem.mf)
+            assert (reward, cost, terminal) == (0.0, 0.0, True), (name, seed, action)
+            assert np.array_equal(state, before), (name, seed, action)
+            g_r, g_c = problem.rollout(state, 10, 1.0, problem.mi, problem.mf)
+            assert (g_r, g_c) == (0.0, 0.0) and np.array_equal(state, before), (name, seed, action)
 
 
 def test_tiger_ends_when_a_door_opens():

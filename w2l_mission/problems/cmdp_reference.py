@@ -132,14 +132,18 @@ def initial_state(cmdp: ReferenceCMDP) -> np.ndarray:
 def transition(state, action, u, mi, mf):
     """One leg, deterministic given the uniform draw `u`: (reward, cost, observation, terminal).
 
-    The observation is the next position (n_pos after a failure, which ends the run anyway)."""
+    The observation is the next position, n_pos after a failure. A failed run is at position n_pos, and a run
+    past its horizon stays there: a step from either ends at once and changes nothing, as a terminal state's."""
     n_pos, n_act = mi[MI_N_POS], mi[MI_N_ACT]
     s = np.int64(state[POS])
+    if s >= n_pos or np.int64(state[T]) >= mi[MI_HORIZON]:
+        return 0.0, 0.0, s, True
     k = s * n_act + action
     n = n_pos * n_act
     q = mf[MF_Q + k]
     state[T] += 1.0
     if u < q:
+        state[POS] = n_pos
         return mf[MF_Q + 2 * n + k], 1.0, n_pos, True
     s_next = mi[MI_NEXT + k]
     state[POS] = s_next

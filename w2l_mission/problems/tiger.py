@@ -1,8 +1,9 @@
 """The Tiger problem (Kaelbling, Littman & Cassandra 1998) as a check of the generic tree search.
 
-State: [tiger side], 0 = left, 1 = right. Actions: LISTEN (hear the correct side with probability p),
-OPEN_LEFT, OPEN_RIGHT. Opening a door ends the episode here (the finite-horizon, episodic variant), which
-makes the exact value a short belief-space dynamic programme (see `exact_value`).
+State: [tiger side], 0 = left, 1 = right, OPENED once a door is open. Actions: LISTEN (hear the correct side
+with probability p), OPEN_LEFT, OPEN_RIGHT. Opening a door ends the episode here (the finite-horizon, episodic
+variant), which makes the exact value a short belief-space dynamic programme (see `exact_value`); a step after
+it changes nothing and ends at once, as a terminal state's does.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from w2l_mission.solver.interface import LEGAL_SIG, ROLLOUT_SIG, STEP_SIG, Probl
 LISTEN, OPEN_LEFT, OPEN_RIGHT = 0, 1, 2
 N_ACTIONS = 3
 HEAR_LEFT, HEAR_RIGHT = 0, 1
+OPENED = 2   # the state's side once a door is open: the episode is over
 # mf layout
 P_CORRECT, R_LISTEN, R_TREASURE, R_TIGER = 0, 1, 2, 3
 
@@ -28,12 +30,15 @@ def tiger_params(p_correct: float = 0.85, r_listen: float = -1.0, r_treasure: fl
 @njit(cache=True, nogil=True)
 def transition(state, action, u, mf):
     """Deterministic given the uniform draw `u` (used for the observation noise of LISTEN)."""
+    if np.int64(state[0]) == OPENED:
+        return 0.0, 0.0, np.int64(-1), True
     if action == LISTEN:
         tiger = np.int64(state[0])
         heard = tiger if u < mf[P_CORRECT] else 1 - tiger
         return mf[R_LISTEN], 0.0, np.int64(heard), False
     opened = 0 if action == OPEN_LEFT else 1
     reward = mf[R_TIGER] if opened == np.int64(state[0]) else mf[R_TREASURE]
+    state[0] = OPENED
     return reward, 0.0, np.int64(-1), True
 
 
