@@ -99,3 +99,19 @@ def test_catzoc_zones_are_read_and_grow_the_chart_where_they_should(tmp_path, ca
     border = int((x - grid.transform.c) / (grid.cell_size / fine))
     west, east = grown[:, :border].sum(), grown[:, border:].sum()
     assert east > 5 * west > 0, (west, east)
+
+
+def test_the_report_names_the_maps_accuracy_or_says_none_was_stated(tmp_path):
+    """The collision check's assumption reaches the report: the stated figure and its source where the mission
+    gives one, and where it gives none, that the map was taken as exact."""
+    from w2l_mission.plan.report import _map_accuracy_line
+
+    stated = load_scenario(stt_with_coast_uncertainty(tmp_path, 25))
+    assert [m for _what, m in stated.map_accuracy] == [25.0]
+    assert "gshhg_f_land_stt.geojson" in stated.map_accuracy[0][0]
+    exact = load_scenario(stt_with_coast_uncertainty(tmp_path, 0))
+    assert exact.map_accuracy == ()
+    line = _map_accuracy_line({"map_accuracy": {"model": "metric", "stated": [
+        {"source": what, "uncertainty_m": m} for what, m in stated.map_accuracy]}})
+    assert "25 m" in line and "gshhg_f_land_stt.geojson" in line
+    assert "taken as exact" in _map_accuracy_line({"map_accuracy": {"model": "metric", "stated": []}})

@@ -79,6 +79,9 @@ class Scenario:
     # "Traffic: a graded surfacing risk"); None: no traffic layer, no graded risk
     traffic: TrafficLayer | None = field(default=None, repr=False)
     route: np.ndarray | None = field(default=None, repr=False)
+    # the map's stated positional accuracy the collision check grew land by: (what states it, metres) per
+    # source, a land layer's `uncertainty_m` or a chart's M_QUAL zone; () where the map is taken as exact
+    map_accuracy: tuple[tuple[str, float], ...] = ()
 
     @property
     def route_cells(self) -> np.ndarray:
@@ -226,14 +229,23 @@ def _real(mission: Mission):
                 raise input_error(display_path(mission.source), what,
                                   f"the path line ends {moved:.0f} m from the mission's {what}, more than "
                                   f"snap_max_m = {mission.snap_max_m:g} m; make the line run from start to goal")
-    hazard = None
+    hazard = CollisionRaster(None)
     if mission.navigation.model == "metric":
         hazard, raster_notes = _hazard_raster(mission, spec, layers, chart, uncertain, (start, goal))
         notes.extend(raster_notes)
     return grid, start, goal, start_snap, goal_snap, route, tuple(notes), hazard
 
 
-def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), ends=()) -> tuple[np.ndarray, list[str]]:
+@dataclass(frozen=True)
+class CollisionRaster:
+    """The metric model's collision raster (None: the planning grid serves) and the map accuracy it counts."""
+
+    classes: np.ndarray | None
+    accuracy: tuple[tuple[str, float], ...] = ()
+
+
+def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(),
+                   ends=()) -> tuple[CollisionRaster, list[str]]:
     """The collision raster of the metric model: the same layers rasterized at `hazard_cell_m` or finer (a
     whole divisor of the cell size), so that the risk of a track does not grow with the planning cell; made
     coarser, with a note, where it would exceed the mission's `max_cells`. A chart's grounding hazards
@@ -257,7 +269,7 @@ def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), end
         for ref in mission.chart.enc:
             zones.extend(catzoc_zones(ref.path, spec.crs, shapely.box(*spec.box)))
     if factor == 1 and not uncertain and not zones:
-        return None, notes
+        return CollisionRaster(None), notes
     t = spec.transform
     fine = GridSpec(transform=Affine(t.a / factor, 0.0, t.c, 0.0, t.e / factor, t.f), height=spec.height * factor,
                     width=spec.width * factor, crs=spec.crs, cell_size=spec.cell_size / factor)
@@ -272,12 +284,14 @@ def _hazard_raster(mission: Mission, spec, layers, chart=None, uncertain=(), end
                           float(accuracy.max()))
         grown = grow_by_accuracy(classes == LAND, accuracy, fine.cell_size, keep)
         classes[grown] = LAND
-        stated = [f"{display_path(ref.path)} ({ref.field}) {metres:g} m" for _g, metres, ref in uncertain]
-        stated += [f"chart zone {name} {metres:g} m" for name, metres in
-                   sorted({(n, m) for _z, m, n in zones}, key=lambda nm: nm[1])]
-        notes.append("the map's accuracy enters the collision check: land grown by " + ", ".join(stated)
+        accuracy = tuple((f"{display_path(ref.path)} ({ref.field})", float(metres)) for _g, metres, ref in uncertain)
+        accuracy += tuple((f"chart zone {name}", float(metres)) for name, metres in
+                          sorted({(n, m) for _z, m, n in zones}, key=lambda nm: nm[1]))
+        notes.append("the map's accuracy enters the collision check: land grown by "
+                     + ", ".join(f"{what} {metres:g} m" for what, metres in accuracy)
                      + " (docs/DESIGN.md, \"`metric`: the vehicle's navigation in metres\")")
-    return classes, notes
+        return CollisionRaster(classes, accuracy), notes
+    return CollisionRaster(classes), notes
 
 
 def read_current_raster(path: str, grid: GridMap, source: str) -> np.ndarray:
@@ -326,8 +340,10 @@ def build_scenario(mission: Mission) -> Scenario:
     """Run the pipeline for a validated mission."""
     if mission.synthetic:
         grid, start, goal, start_snap, goal_snap, route, notes, hazard = _synthetic(mission)
+        map_accuracy = ()
     else:
-        grid, start, goal, start_snap, goal_snap, route, notes, hazard = _real(mission)
+        grid, start, goal, start_snap, goal_snap, route, notes, raster = _real(mission)
+        hazard, map_accuracy = raster.classes, raster.accuracy
     current = None
     if mission.navigation.model == "metric" and mission.navigation.current_raster:
         current = read_current_raster(mission.navigation.current_raster, grid, display_path(mission.source))
@@ -352,7 +368,8 @@ def build_scenario(mission: Mission) -> Scenario:
     return Scenario(name=mission.name, mission=mission, grid=grid, path=path, direction=direction,
                     start_snap_m=float(start_snap), goal_snap_m=float(goal_snap), vehicle=mission.vehicle,
                     model=mission.model, planners=mission.planners, notes=notes, navigation=mission.navigation,
-                    hazard=hazard, current=current, traffic=traffic, route=legs)
+                    hazard=hazard, current=current, traffic=traffic, route=legs,
+                    map_accuracy=map_accuracy)
 
 
 def load_scenario(mission_path: str | Path) -> Scenario:

@@ -59,6 +59,9 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
                     "start_snap": scenario.snap_text("start"), "goal_snap": scenario.snap_text("goal")},
         "grid": {"rows": grid.height, "cols": grid.width, "cell_size_m": grid.cell_size,
                  "crs": grid.crs.to_string() if grid.crs is not None else None, "cells": grid.counts()},
+        "map_accuracy": {"model": result.auv.kind,
+                         "stated": [{"source": what, "uncertainty_m": metres}
+                                    for what, metres in getattr(scenario, "map_accuracy", ())]},
         "path": {"cells": int(len(scenario.path)), "length_m": result.auv.route_length_m,
                  "decision_points": result.auv.n_points,
                  "mission_waypoints": len(plan.waypoints)},
@@ -217,6 +220,7 @@ def _summary_lines(report: dict) -> list[str]:
         f"{report['path']['decision_points']} decision points, "
         f"{report['path']['mission_waypoints']} mission waypoints; {report['mission']['start_snap']}, "
         f"{report['mission']['goal_snap']}.",
+        _map_accuracy_line(report),
         "",
         f"**Surfaces {len(report['schedule']['surface_points'])} times.** Predicted probability of failure "
         f"{_pct(risk['p_fail'])} (95 % interval {_pct(lo)} - {_pct(hi)}, {risk['runs']} simulated executions of "
@@ -231,6 +235,21 @@ def _summary_lines(report: dict) -> list[str]:
         *_online_lines(report),
         *([_predicted_line(report), ""] if report["predicted"] else []),
     ]
+
+
+def _map_accuracy_line(report: dict) -> str:
+    """What the collision check assumed of the map's own positional accuracy."""
+    accuracy = report.get("map_accuracy") or {}
+    if accuracy.get("model") != "metric":
+        return "Map accuracy: the paper's cell model checks collisions on the planning cells as drawn."
+    stated = accuracy.get("stated") or []
+    if not stated:
+        return ("Map accuracy: none stated, so the map is taken as exact; a coast off by more than the route's "
+                "clearance is a risk this report does not count (state `uncertainty_m` on a land layer, or plan "
+                "on a chart with M_QUAL zones; docs/DESIGN.md, \"The map's accuracy\").")
+    return ("Map accuracy: land grown in the collision check by "
+            + ", ".join(f"{s['uncertainty_m']:g} m ({s['source']})" for s in stated)
+            + "; the certified P(failure) holds for any coast within it.")
 
 
 def _surface_table_lines(report: dict) -> list[str]:
