@@ -471,3 +471,15 @@ def test_a_bad_rerun_option_is_one_line(tmp_path, capsys, option):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "--rerun" in err, err
     assert not (tmp_path / "p").exists()
+
+
+def test_the_map_view_opens_framed_on_the_route():
+    """The web map's zoom fits the route's extent: a 4 km route at St. Thomas' latitude opens at street scale,
+    a route ten times longer about three levels further out, and a single point does not zoom past the tiles."""
+    from w2l_mission.review.rerun_review import map_zoom
+
+    short = np.array([[18.33, -64.97], [18.335, -64.935]])          # about 3.7 km east-west
+    long = np.array([[18.33, -64.97], [18.38, -64.62]])             # about 37 km
+    assert 12.0 <= map_zoom(short) <= 14.0
+    assert 2.5 <= map_zoom(short) - map_zoom(long) <= 4.0
+    assert map_zoom(np.array([[18.33, -64.97]])) == 18.0

@@ -34,6 +34,7 @@ its centre is x = col + 0.5, y = row + 0.5 and tracks drawn there lie on the ima
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -191,6 +192,10 @@ def write_review(
     The file appears only complete: it is written under a temporary name beside `path` and renamed.
     """
     grid, wpath, name = _grid_and_path(scenario_or_grid_and_path)
+    # The line the vehicle flies: the metric model's straight legs between turns where the scenario has them
+    # (its cell path steps along each leg's cells), else the cells themselves (the paper's model moves by cell).
+    legs = getattr(scenario_or_grid_and_path, "route", None)
+    line = wpath if legs is None else np.asarray(legs, dtype=np.int64).reshape(-1, 2)
     run = None if record is None else _as_run(record, float(grid.cell_size))
     schedule_idx = _schedule_indices(schedule, len(wpath))
     geographic = grid.crs is not None
@@ -206,10 +211,11 @@ def write_review(
     # the file's name, and leaves no partial file.
     memory = rec.memory_recording()
     try:
-        rec.send_blueprint(_blueprint(geographic), make_active=True, make_default=True)
+        zoom = map_zoom(cells_lat_lon(grid, line)) if geographic else None
+        rec.send_blueprint(_blueprint(geographic, zoom), make_active=True, make_default=True)
         if name:
             rec.send_recording_name(name)
-        _log_static(rec, grid, wpath, schedule_idx, geographic)
+        _log_static(rec, grid, wpath, line, schedule_idx, geographic)
         if executions:
             _log_executions(rec, grid, executions, geographic)
         if run is not None:
@@ -245,7 +251,18 @@ def _schedule_indices(schedule, n_waypoints: int) -> np.ndarray | None:
     return idx
 
 
-def _blueprint(geographic: bool):
+def map_zoom(lat_lon: np.ndarray, view_px: float = 300.0) -> float:
+    """The web-map zoom level at which the route (lat, lon rows, degrees) fits a view about `view_px` wide:
+    OpenStreetMap's tiles are 256 px and zoom z spans 360 degrees of longitude in 256 * 2^z px; a north-south
+    extent is stretched by 1 / cos(latitude) in Web Mercator. The viewer's own default frames a whole region,
+    where a 4 km route is a few pixels."""
+    lat, lon = np.asarray(lat_lon, float)[:, 0], np.asarray(lat_lon, float)[:, 1]
+    stretch = 1.0 / max(math.cos(math.radians(float(np.mean(lat)))), 1e-6)
+    extent_deg = max(float(np.ptp(lon)), float(np.ptp(lat)) * stretch, 1e-5)
+    return float(np.clip(math.floor(math.log2(view_px * 360.0 / (256.0 * extent_deg)) * 2) / 2, 1.0, 18.0))
+
+
+def _blueprint(geographic: bool, zoom: float | None = None):
     import rerun.blueprint as rrb
 
     side = rrb.Vertical(
@@ -258,13 +275,13 @@ def _blueprint(geographic: bool):
     )
     views = [rrb.Spatial2DView(origin="/map", name="grid")]
     if geographic:
-        views.append(rrb.MapView(origin="/geo", name="route", background=rrb.MapProvider.OpenStreetMap))
+        views.append(rrb.MapView(origin="/geo", name="route", background=rrb.MapProvider.OpenStreetMap, zoom=zoom))
     return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*views) if geographic else views[0], side,
                                         column_shares=[3, 2]),
                          collapse_panels=False)
 
 
-def _log_static(rec, grid: GridMap, wpath: np.ndarray, schedule_idx, geographic: bool) -> None:
+def _log_static(rec, grid: GridMap, wpath: np.ndarray, line: np.ndarray, schedule_idx, geographic: bool) -> None:
     import rerun as rr
 
     rec.log("map", rr.AnnotationContext(
@@ -272,7 +289,7 @@ def _log_static(rec, grid: GridMap, wpath: np.ndarray, schedule_idx, geographic:
     ), static=True)
     # Class ids as uint8 (the grid is int8): a segmentation image needs unsigned ids.
     rec.log("map/grid", rr.SegmentationImage(grid.classes.astype(np.uint8), draw_order=-10.0), static=True)
-    rec.log("map/path", rr.LineStrips2D([cell_centres(wpath)], colors=[(80, 80, 80)], radii=[0.08]),
+    rec.log("map/path", rr.LineStrips2D([cell_centres(line)], colors=[(80, 80, 80)], radii=[0.08]),
             static=True)
     rec.log("map/start", rr.Points2D(cell_centres(wpath[:1]), colors=[START_COLOUR], radii=[0.45],
                                      labels=["start"]), static=True)
@@ -283,7 +300,7 @@ def _log_static(rec, grid: GridMap, wpath: np.ndarray, schedule_idx, geographic:
                                             radii=[0.35], labels=[f"fix {n}" for n in range(1, len(schedule_idx) + 1)]),
                 static=True)
     if geographic:
-        rec.log("geo/route", rr.GeoLineStrings(lat_lon=[cells_lat_lon(grid, wpath)], colors=[(80, 80, 80)],
+        rec.log("geo/route", rr.GeoLineStrings(lat_lon=[cells_lat_lon(grid, line)], colors=[(80, 80, 80)],
                                                radii=rr.Radius.ui_points(2.0)), static=True)
         rec.log("geo/start", rr.GeoPoints(lat_lon=cells_lat_lon(grid, wpath[:1]), colors=[START_COLOUR],
                                           radii=rr.Radius.ui_points(6.0)), static=True)
