@@ -63,6 +63,25 @@ def test_the_dp_is_the_best_subset_for_its_leg_risks():
         assert p == pytest.approx(1 - estimated_success(legs, schedule), rel=1e-12)
 
 
+def test_the_dp_stopped_past_the_budget_is_the_full_dp_up_to_there():
+    """Stopping `beyond` fixes past the first k within the budget keeps every schedule before it as the full
+    DP's; without a k within the budget it is the full DP."""
+    rng = np.random.default_rng(7)
+    n = 40
+    risk = np.full((n, n), np.nan)
+    for i in range(n):
+        for j in range(i + 1, n):
+            risk[i, j] = 1 - np.exp(-rng.uniform(0.002, 0.01) * (j - i) ** 1.5)
+    legs = LegRisks(risk=risk, candidates=list(range(1, n - 1)), runs=1, seed=0)
+    full = optimal_schedules(legs)
+    for budget in (0.3, 0.2, 0.18):
+        first = next(k for k, (_s, p) in enumerate(full) if p <= budget)
+        stopped = optimal_schedules(legs, budget=budget, beyond=3)
+        assert len(stopped) == first + 4 < len(full)
+        assert stopped == full[:len(stopped)]
+    assert optimal_schedules(legs, budget=-1.0, beyond=3) == full
+
+
 @pytest.mark.parametrize("c_hat", [0.13, 0.2])
 def test_the_optimum_matches_brute_force_on_the_exact_paper_grid_risk(corner, c_hat):
     """Every subset of the fix points, scored by the exact forward propagation of test_schedule: the optimum

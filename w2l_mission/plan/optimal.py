@@ -291,9 +291,14 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
                     reach=dict(sorted(reach.items())))
 
 
-def optimal_schedules(legs: LegRisks, max_fixes: int | None = None) -> list[tuple[list[int], float]]:
+def optimal_schedules(legs: LegRisks, max_fixes: int | None = None, *, budget: float | None = None,
+                      beyond: int = 0) -> list[tuple[list[int], float]]:
     """For k = 0, 1, ... fixes: the schedule of k fixes maximizing prod(1 - r) over its legs, and its
-    estimated P(failure) = 1 - that product. A DP over (decision point, fixes so far)."""
+    estimated P(failure) = 1 - that product. A DP over (decision point, fixes so far).
+
+    With a `budget`, it stops `beyond` fixes past the first k estimated at or under it: each k costs a layer
+    over every pair of decision points, and a route's fixes grow with its length, so all k would cost the cube
+    of the length where the search round the budget needs a few (the earlier k's are the same either way)."""
     n = legs.risk.shape[0]
     nodes = [0, *legs.candidates, n - 1]
     m = len(nodes)
@@ -310,7 +315,12 @@ def optimal_schedules(legs: LegRisks, max_fixes: int | None = None) -> list[tupl
     best[0] = 0.0
     parents = []
     out = []
+    last_k = k_max
     for k in range(k_max + 1):
+        if budget is not None and last_k == k_max and out and out[-1][1] <= budget:
+            last_k = min(k_max, k - 1 + beyond)
+        if k > last_k:
+            break
         if k == 0:
             ends = np.full(m, -np.inf)
             ends[-1] = logs[0, -1]
@@ -415,10 +425,10 @@ class Optimum:
 
 
 def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, max_steps: int = 0,
-           window: int = 3, rounds: int = 4) -> tuple[list[int], float]:
+           window: int = 3, rounds: int = 4) -> list[int]:
     """The DP's schedule improved on the Monte-Carlo: each fix in turn is moved to the best of the free
-    candidates within `window` decision points (past a neighbour too), until a round changes nothing; returns
-    it with its full Monte-Carlo P(failure).
+    candidates within `window` decision points (past a neighbour too), until a round changes nothing. Its full
+    Monte-Carlo is the caller's (`certify`, with the same seed and runs).
 
     A move changes the legs round it only, so its trials are compared on that stretch of the route alone
     (`_segment_failures`): from the last other fix before the window (or the start), fixed there as a leg pass
@@ -432,10 +442,18 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
     from_start = _start_states(auv, runs, seed)
     simulator = simulator_of(auv)
 
+    # a trial is a seeded, deterministic count of its stretch: a fix whose neighbours did not move since the last
+    # round asks for the same trials again, which this answers without flying them (a round's cost is then the
+    # fixes round a move, not the whole route's, and a long route's later rounds are nearly free)
+    counted: dict[tuple, int] = {}
+
     def failures(start: int, fixes: list[int], stop_after: int) -> int:
-        starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start), STATE_DTYPE)
-        segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0))
-        return int(_segment(simulator, starts, np.array(fixes, np.int64), segment))
+        key = (start, tuple(fixes), stop_after)
+        if key not in counted:
+            starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start), STATE_DTYPE)
+            segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0))
+            counted[key] = int(_segment(simulator, starts, np.array(fixes, np.int64), segment))
+        return counted[key]
 
     for _ in range(rounds):
         changed = False
@@ -460,8 +478,7 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
                     schedule, best, changed = sorted([*rest, c]), trial, True
         if not changed:
             break
-    return schedule, estimate_risk(auv, n_points, policy="refine", schedule=schedule, runs=runs, seed=seed,
-                                   max_steps=max_steps).p_fail
+    return schedule
 
 
 def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_runs: int, seed: int,
@@ -479,12 +496,13 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
     budget = c_hat if math.isfinite(c_hat) else FAILURE_THRESHOLD   # the reference of a planner without a budget
     saturation = min(1.0, LEG_SATURATION * budget)
     legs = leg_risks(scenario, auv, n_points, runs=leg_runs, seed=seed, max_steps=max_steps, saturation=saturation)
-    dp = optimal_schedules(legs)
+    # the search and the curve reach at most MAX_TRIES - 1 + CURVE_EXTRA fixes past the DP's first k within
+    dp = optimal_schedules(legs, budget=budget, beyond=MAX_TRIES + CURVE_EXTRA)
     verified: dict[int, tuple[list[int], Certified]] = {}
     tried = []
 
     def attempt(k):
-        schedule, _p = refine(auv, n_points, dp[k][0], legs.candidates, runs=runs, seed=seed, max_steps=max_steps)
+        schedule = refine(auv, n_points, dp[k][0], legs.candidates, runs=runs, seed=seed, max_steps=max_steps)
         cert = certify(auv, n_points, schedule, budget, policy=f"optimum ({k} fixes)", runs=runs,
                        max_runs=max_runs, seed=seed, max_steps=max_steps)
         verified[k] = (schedule, cert)
