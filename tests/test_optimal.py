@@ -13,7 +13,7 @@ from test_schedule import corner_grid, exact_failure_probability
 from w2l_mission.cli import main
 from w2l_mission.errors import NoSchedule
 from w2l_mission.params import NavigationParams, paper_params
-from w2l_mission.plan import pipeline
+from w2l_mission.plan import optimal, pipeline
 from w2l_mission.plan.optimal import (
     OVER, UNDECIDED, WITHIN, LegRisks, certify, estimated_success, find_optimum, leg_risks, optimal_schedules,
 )
@@ -140,6 +140,23 @@ def test_leg_risks_start_after_a_fix_and_grow_with_the_leg(metric_channel):
     # the whole mission without a fix, from the leg pass, agrees with the full Monte-Carlo
     never = estimate_risk(auv, auv.n_stations, policy="never", schedule=[], runs=4000, seed=3)
     assert abs(risk[0, -1] - never.p_fail) <= 4 * math.sqrt(never.p_fail * (1 - never.p_fail) / 2000)
+
+
+def test_a_refinement_trial_stops_counting_where_it_cannot_beat_the_best(metric_channel):
+    """`_segment_failures` with a limit counts as without one, up to the limit: below it the count is exact,
+    so a trial cut there decides `trial < best` as the full count does."""
+    _scenario, auv = metric_channel
+    simulator, starts = optimal.simulator_of(auv), optimal._start_states(auv, 2000, 3)
+    schedule = np.array([3], np.int64)
+
+    def count(limit):
+        segment = optimal.Segment(1, 10_000, 3, 0, limit)
+        return int(optimal._segment(simulator, starts, schedule, segment))
+
+    exact = count(optimal.NO_LIMIT)
+    assert exact > 2
+    for limit in (0, 1, exact // 2, exact, exact + 1):
+        assert count(limit) == min(exact, limit)
 
 
 def test_certification_doubles_the_executions_until_decided(corner):

@@ -61,6 +61,7 @@ class Segment(NamedTuple):
     max_steps: int
     seed: int
     surface_first: int   # 1: the runs start with the model's fix at their start (`_leg_start`)
+    give_up_at: int      # stop counting at this many failures (a trial that can no longer beat the best)
 
 
 def _record_type(cls):
@@ -82,6 +83,7 @@ _SURFACE_TRIES = 100
 # side of the optimum
 MAX_TRIES = 8
 CURVE_EXTRA = 3
+NO_LIMIT = 2 ** 62   # a count `_segment_failures` never stops at
 
 
 @njit(cache=True, nogil=True)
@@ -170,13 +172,15 @@ def _segment_failures(simulator, starts, schedule, segment):
     `schedule[segment.stop_after]` (all of `schedule` and the arrival with stop_after >= len(schedule)),
     surfacing as the schedule's simulator does (`plan.schedule`, with the policies' rules): where the
     dead-reckoned position reaches the next scheduled point, and where the vehicle believes it has arrived but
-    has not."""
+    has not. The count stops at `segment.give_up_at`: a trial with that many is no better than the best."""
     sim_step, legal, progress_of, mi, mf = simulator
     stop_after, surface_first = segment.stop_after, segment.surface_first != 0
     np.random.seed(segment.seed)
     failures = 0
     state = np.empty(starts.shape[1], STATE_DTYPE)
     for run in range(starts.shape[0]):
+        if failures >= segment.give_up_at:
+            break
         if not _leg_start(sim_step, mi, mf, starts[run], state, surface_first):
             continue   # the leg before carries it
         next_k, next_fix = 0, next_scheduled(schedule, 0)
@@ -444,16 +448,20 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
 
     # a trial is a seeded, deterministic count of its stretch: a fix whose neighbours did not move since the last
     # round asks for the same trials again, which this answers without flying them (a round's cost is then the
-    # fixes round a move, not the whole route's, and a long route's later rounds are nearly free)
-    counted: dict[tuple, int] = {}
+    # fixes round a move, not the whole route's, and a long route's later rounds are nearly free). A trial only
+    # has to say whether it beats the best, so its count stops there: what is kept is exact below `limit`, and a
+    # lower bound at it
+    counted: dict[tuple, tuple[int, int]] = {}   # key -> (count, the limit it was counted to)
 
-    def failures(start: int, fixes: list[int], stop_after: int) -> int:
+    def failures(start: int, fixes: list[int], stop_after: int, limit: int = NO_LIMIT) -> int:
         key = (start, tuple(fixes), stop_after)
-        if key not in counted:
+        count, counted_to = counted.get(key, (0, 0))
+        if count >= counted_to and counted_to < limit:   # cut short below what is asked now
             starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start), STATE_DTYPE)
-            segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0))
-            counted[key] = int(_segment(simulator, starts, np.array(fixes, np.int64), segment))
-        return counted[key]
+            segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0), int(limit))
+            count, counted_to = int(_segment(simulator, starts, np.array(fixes, np.int64), segment)), int(limit)
+            counted[key] = (count, counted_to)
+        return min(count, limit)
 
     for _ in range(rounds):
         changed = False
@@ -465,15 +473,15 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
             after = [x for x in rest if x > here + window]
             inside = [x for x in rest if start < x <= (after[0] if after else n_points)]
 
-            def trial_failures(c):
+            def trial_failures(c, limit=NO_LIMIT):
                 fixes = sorted([*inside, c])
-                return failures(start, fixes, fixes.index(after[0]) if after else len(fixes))
+                return failures(start, fixes, fixes.index(after[0]) if after else len(fixes), limit)
 
             best = trial_failures(here)
             for c in range(here - window, here + window + 1):
                 if c == here or c not in allowed or c in rest:
                     continue
-                trial = trial_failures(c)
+                trial = trial_failures(c, best)
                 if trial < best:
                     schedule, best, changed = sorted([*rest, c]), trial, True
         if not changed:
