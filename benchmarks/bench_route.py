@@ -28,6 +28,9 @@ from w2l_mission.scenario import scenario_from_grid
 CELL_M = 50.0
 HEADLAND_EVERY = 40     # cells: 2 km
 ROUTE_ROW = 26
+# make_plan's stages (`PlanResult.timings_s`) and their columns
+STAGES = [("optimum_s", "optimum"), ("nominal_run_s", "nominal"), ("prediction_s", "prediction"),
+          ("certify_s", "certify"), ("risk_s", "risk"), ("route_choice_s", "route")]
 
 
 def coast_scenario(length_km: float):
@@ -66,18 +69,23 @@ def main() -> None:
         result = timings[0][1]
         stages = result.timings_s
         rows.append((length, result.auv.n_points, result.optimum.fixes, len(result.schedule),
-                     statistics.median(t for t, _ in timings), stages.get("nominal_run_s", 0.0),
-                     stages.get("optimum_s", 0.0), stages.get("certify_s", 0.0) + stages.get("risk_s", 0.0)))
+                     statistics.median(t for t, _ in timings), [stages.get(key, 0.0) for key, _ in STAGES]))
     base = next((r for r in rows if r[0] == 10), rows[0])
     print(f"w2l plan (make_plan, CC-POMCP, {args.runs} Monte-Carlo runs) on a coast of headlands, warm, median of "
           f"{args.repeat}; {cpu_name()}, Python {platform.python_version()}")
-    header = (f"{'km':>5}{'points':>8}{'optimum':>9}{'fixes':>7}{'plan s':>9}{'nominal s':>11}{'optimum s':>11}"
-              f"{'risk s':>9}{'s / km':>8}{'x ' + format(base[0], 'g') + ' km':>10}")
+    header = (f"{'km':>5}{'points':>8}{'optimum':>9}{'fixes':>7}{'plan s':>9}"
+              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in STAGES)
+              + f"{'s / km':>8}{'x ' + format(base[0], 'g') + ' km':>10}")
     print(header)
     print("-" * len(header))
-    for km, points, optimum, fixes, total, nominal, opt, risk in rows:
-        print(f"{km:>5g}{points:>8}{optimum if optimum is not None else '-':>9}{fixes:>7}{total:>9.2f}{nominal:>11.2f}"
-              f"{opt:>11.2f}{risk:>9.2f}{total / km:>8.2f}{total / base[4]:>10.2f}")
+    for km, points, optimum, fixes, total, seconds in rows:
+        print(f"{km:>5g}{points:>8}{optimum if optimum is not None else '-':>9}{fixes:>7}{total:>9.2f}"
+              + "".join(f"{t:>{len(name) + 4}.2f}" for t, (_, name) in zip(seconds, STAGES))
+              + f"{total / km:>8.2f}{total / base[4]:>10.2f}")
+    print("\nseconds per km of each stage")
+    print(f"{'km':>5}" + "".join(f"{name:>{len(name) + 4}}" for _, name in STAGES))
+    for km, _points, _optimum, _fixes, _total, seconds in rows:
+        print(f"{km:>5g}" + "".join(f"{t / km:>{len(name) + 4}.3f}" for t, (_, name) in zip(seconds, STAGES)))
 
 
 if __name__ == "__main__":
