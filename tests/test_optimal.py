@@ -13,7 +13,7 @@ from test_schedule import corner_grid, exact_failure_probability
 from w2l_mission.cli import main
 from w2l_mission.errors import NoSchedule
 from w2l_mission.params import NavigationParams, paper_params
-from w2l_mission.plan import pipeline
+from w2l_mission.plan import optimal, pipeline
 from w2l_mission.plan.optimal import (
     OVER, UNDECIDED, WITHIN, LegRisks, certify, estimated_success, find_optimum, leg_risks, optimal_schedules,
 )
@@ -61,6 +61,25 @@ def test_the_dp_is_the_best_subset_for_its_leg_risks():
         best = max(itertools.combinations(candidates, k), key=lambda s: estimated_success(legs, s))
         assert estimated_success(legs, schedule) == pytest.approx(estimated_success(legs, best), rel=1e-12)
         assert p == pytest.approx(1 - estimated_success(legs, schedule), rel=1e-12)
+
+
+def test_the_dp_stopped_past_the_budget_is_the_full_dp_up_to_there():
+    """Stopping `beyond` fixes past the first k within the budget keeps every schedule before it as the full
+    DP's; without a k within the budget it is the full DP."""
+    rng = np.random.default_rng(7)
+    n = 40
+    risk = np.full((n, n), np.nan)
+    for i in range(n):
+        for j in range(i + 1, n):
+            risk[i, j] = 1 - np.exp(-rng.uniform(0.002, 0.01) * (j - i) ** 1.5)
+    legs = LegRisks(risk=risk, candidates=list(range(1, n - 1)), runs=1, seed=0)
+    full = optimal_schedules(legs)
+    for budget in (0.3, 0.2, 0.18):
+        first = next(k for k, (_s, p) in enumerate(full) if p <= budget)
+        stopped = optimal_schedules(legs, budget=budget, beyond=3)
+        assert len(stopped) == first + 4 < len(full)
+        assert stopped == full[:len(stopped)]
+    assert optimal_schedules(legs, budget=-1.0, beyond=3) == full
 
 
 @pytest.mark.parametrize("c_hat", [0.13, 0.2])
@@ -121,6 +140,23 @@ def test_leg_risks_start_after_a_fix_and_grow_with_the_leg(metric_channel):
     # the whole mission without a fix, from the leg pass, agrees with the full Monte-Carlo
     never = estimate_risk(auv, auv.n_stations, policy="never", schedule=[], runs=4000, seed=3)
     assert abs(risk[0, -1] - never.p_fail) <= 4 * math.sqrt(never.p_fail * (1 - never.p_fail) / 2000)
+
+
+def test_a_refinement_trial_stops_counting_where_it_cannot_beat_the_best(metric_channel):
+    """`_segment_failures` with a limit counts as without one, up to the limit: below it the count is exact,
+    so a trial cut there decides `trial < best` as the full count does."""
+    _scenario, auv = metric_channel
+    simulator, starts = optimal.simulator_of(auv), optimal._start_states(auv, 2000, 3)
+    schedule = np.array([3], np.int64)
+
+    def count(limit):
+        segment = optimal.Segment(1, 10_000, 3, 0, limit)
+        return int(optimal._segment(simulator, starts, schedule, segment))
+
+    exact = count(optimal.NO_LIMIT)
+    assert exact > 2
+    for limit in (0, 1, exact // 2, exact, exact + 1):
+        assert count(limit) == min(exact, limit)
 
 
 def test_certification_doubles_the_executions_until_decided(corner):
