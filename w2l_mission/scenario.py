@@ -147,7 +147,7 @@ def _prefixed(mission: Mission, exc: MissionError) -> MissionError:
 def _synthetic(mission: Mission):
     grid, start, goal = synthetic_grid(mission.ascii, name=mission.name, cell_size=mission.cell_size_m)
     check_memory(grid.height, grid.width, mission.max_cells, display_path(mission.source))
-    return grid, start, goal, 0.0, 0.0, None, (), None
+    return grid, start, goal, 0.0, 0.0, None, (), CollisionRaster(None)
 
 
 def _check_depth_leaves_water(grid, chart, mission: Mission) -> None:
@@ -229,11 +229,11 @@ def _real(mission: Mission):
                 raise input_error(display_path(mission.source), what,
                                   f"the path line ends {moved:.0f} m from the mission's {what}, more than "
                                   f"snap_max_m = {mission.snap_max_m:g} m; make the line run from start to goal")
-    hazard = CollisionRaster(None)
+    raster = CollisionRaster(None)
     if mission.navigation.model == "metric":
-        hazard, raster_notes = _hazard_raster(mission, spec, layers, chart, uncertain, (start, goal))
+        raster, raster_notes = _hazard_raster(mission, spec, layers, chart, uncertain, (start, goal))
         notes.extend(raster_notes)
-    return grid, start, goal, start_snap, goal_snap, route, tuple(notes), hazard
+    return grid, start, goal, start_snap, goal_snap, route, tuple(notes), raster
 
 
 @dataclass(frozen=True)
@@ -338,12 +338,8 @@ def _distance_to_cell(grid: GridMap, lonlat, cell) -> float:
 
 def build_scenario(mission: Mission) -> Scenario:
     """Run the pipeline for a validated mission."""
-    if mission.synthetic:
-        grid, start, goal, start_snap, goal_snap, route, notes, hazard = _synthetic(mission)
-        map_accuracy = ()
-    else:
-        grid, start, goal, start_snap, goal_snap, route, notes, raster = _real(mission)
-        hazard, map_accuracy = raster.classes, raster.accuracy
+    build = _synthetic if mission.synthetic else _real
+    grid, start, goal, start_snap, goal_snap, route, notes, raster = build(mission)
     current = None
     if mission.navigation.model == "metric" and mission.navigation.current_raster:
         current = read_current_raster(mission.navigation.current_raster, grid, display_path(mission.source))
@@ -368,8 +364,8 @@ def build_scenario(mission: Mission) -> Scenario:
     return Scenario(name=mission.name, mission=mission, grid=grid, path=path, direction=direction,
                     start_snap_m=float(start_snap), goal_snap_m=float(goal_snap), vehicle=mission.vehicle,
                     model=mission.model, planners=mission.planners, notes=notes, navigation=mission.navigation,
-                    hazard=hazard, current=current, traffic=traffic, route=legs,
-                    map_accuracy=map_accuracy)
+                    hazard=raster.classes, current=current, traffic=traffic, route=legs,
+                    map_accuracy=raster.accuracy)
 
 
 def load_scenario(mission_path: str | Path) -> Scenario:

@@ -61,7 +61,7 @@ def report_dict(result: PlanResult, plan, files: dict[str, str], outdir: Path | 
                  "crs": grid.crs.to_string() if grid.crs is not None else None, "cells": grid.counts()},
         "map_accuracy": {"model": result.auv.kind,
                          "stated": [{"source": what, "uncertainty_m": metres}
-                                    for what, metres in getattr(scenario, "map_accuracy", ())]},
+                                    for what, metres in scenario.map_accuracy]},
         "path": {"cells": int(len(scenario.path)), "length_m": result.auv.route_length_m,
                  "decision_points": result.auv.n_points,
                  "mission_waypoints": len(plan.waypoints)},
