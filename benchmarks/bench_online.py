@@ -19,7 +19,11 @@ from _common import cpu_name  # benchmarks/ is on sys.path when run as a script
 
 from w2l_mission.params import FIELD_TYPES
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, find_optimum
-from w2l_mission.plan.pipeline import RISK_STREAM, derived_seed, online_summary
+from w2l_mission.plan.pipeline import (
+    ONLINE_STREAM, RISK_STREAM, derived_seed, mean_ci95, online_summary, seeded_runs,
+)
+from w2l_mission.plan.schedule import clopper_pearson
+from w2l_mission.problems.auv.policies import SchedulePolicy
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.scenario import builtin_scenario, load_scenario, resolve_mission
 from w2l_mission.sim.configs import scenario_params
@@ -37,9 +41,14 @@ def one_mission(name: str, runs: int, seed: int, overrides: dict) -> dict:
                            max_runs=DEFAULT_MAX_RUNS,
                            seed=derived_seed(seed, RISK_STREAM), max_steps=max_steps)
     t0 = time.perf_counter()
-    online = online_summary(auv, "cc-pomcp", params, runs=runs, seed=seed, max_steps=max_steps)
+    online = online_summary(auv, "cc-pomcp", params, runs=runs, seed=seed, max_steps=max_steps, optimum=optimum)
+    online_s = time.perf_counter() - t0
+    # the optimal schedule flown on the same vehicles: its surfacings include those the arrival forces
+    first = derived_seed(seed, ONLINE_STREAM)
+    flown = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner="cc-pomcp",
+                        policy=lambda: SchedulePolicy(optimum.schedule))
     return {"mission": scenario.name, "c_hat": float(params.search.c_hat), "optimum": optimum, "online": online,
-            "online_s": time.perf_counter() - t0}
+            "online_s": online_s, "flown": flown}
 
 
 def main() -> None:
@@ -56,19 +65,25 @@ def main() -> None:
         key, _, value = item.partition("=")
         overrides[key] = {"float": float, "int": int, "str": str}[types[key]](value)
     print(f"CPU: {cpu_name()}; {args.runs} online runs per mission, seed {args.seed}, changed: {overrides or 'none'}")
-    print("| mission | c_hat | optimal fixed: fixes | its P(failure) [95 %] | online CC-POMCP: fixes [95 %] | "
-          "its P(failure) [95 %] | online - optimum |")
-    print("|---|---|---|---|---|---|---|")
+    print("| mission | c_hat | optimal fixed: planned fixes | certified P(failure) [95 %] | flown: surfacings [95 %] "
+          "| flown: failures [95 %] | online CC-POMCP: surfacings [95 %] | its failures [95 %] | online - flown |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in args.missions:
         row = one_mission(name, args.runs, args.seed, overrides)
         opt, onl = row["optimum"], row["online"]
         o_risk = opt.certified.risk
         lo, hi = onl.p_fail_ci95
         f_lo, f_hi = onl.fixes_ci95
+        flown = row["flown"]
+        s_mean, s_half = mean_ci95([r.localizations for r in flown])
+        s_fail = sum(r.outcome == "failed" for r in flown)
+        s_lo, s_hi = clopper_pearson(s_fail, len(flown))
         print(f"| {row['mission']} | {100 * row['c_hat']:g} % | {opt.fixes} | {100 * o_risk.p_fail:.1f} % "
-              f"[{100 * o_risk.p_fail_ci95[0]:.1f}, {100 * o_risk.p_fail_ci95[1]:.1f}] | {onl.fixes_mean:.2f} "
+              f"[{100 * o_risk.p_fail_ci95[0]:.1f}, {100 * o_risk.p_fail_ci95[1]:.1f}] | {s_mean:.2f} "
+              f"[{s_mean - s_half:.2f}, {s_mean + s_half:.2f}] | {100 * s_fail / len(flown):.1f} % "
+              f"[{100 * s_lo:.1f}, {100 * s_hi:.1f}] | {onl.fixes_mean:.2f} "
               f"[{f_lo:.2f}, {f_hi:.2f}] | {100 * onl.p_fail:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
-              f"{onl.fixes_mean - opt.fixes:+.2f} |", flush=True)
+              f"{onl.fixes_mean - s_mean:+.2f} |", flush=True)
 
 
 if __name__ == "__main__":

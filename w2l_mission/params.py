@@ -24,6 +24,9 @@ LAMBDA_STEPS = ("harmonic", "constant")
 HORIZONS = ("moves", "steps")
 MIXTURE_TOLERANCES = ("stderr", "ucb")
 ROOT_VALUES = ("greedy", "mean")
+# "reference": a look-ahead short of the mission's end spends its share of the budget by the optimal fixed
+# schedule's risk profile (docs/DESIGN.md, "The budget allocated along the mission"); "whole": all of it
+BUDGET_ALLOCATIONS = ("reference", "whole")
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,7 @@ class SearchParams:
     mixture_tolerance: str = "stderr"  # the width: "stderr" (of Q_R - lambda Q_C) or "ucb" (the paper's u(a))
     root_values: str = "greedy"       # the root's Q: "greedy" (every node below at its best action) or "mean"
     expected_cost_budget: int = 1     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
+    budget_allocation: str = "reference"  # what of the mission's budget one look-ahead may spend (BUDGET_ALLOCATIONS)
 
 
 @dataclass(frozen=True)
@@ -220,6 +224,7 @@ FIELD_GROUPS: Mapping[str, str] = MappingProxyType({
     "depth": "search", "horizon": "search", "simulations": "search", "c_hat": "search", "nu": "search",
     "mixture_tolerance": "search", "root_values": "search", "tau": "search", "lambda_init": "search",
     "fix_outside_no_surface": "rewards", "expected_cost_budget": "search", "filter_spread_in_model": "rewards",
+    "budget_allocation": "search",
 })
 GROUP_CLASSES = {"search": SearchParams, "rewards": AuvRewards, "belief": BeliefParams}
 # flat field -> its type's name ("int", "float", "str"), for tools that read a field from text
@@ -280,6 +285,7 @@ SEARCH_RULES: dict[str, Rule] = {
     "mixture_tolerance": ("(the tolerance's width)", "choice", {"choices": MIXTURE_TOLERANCES}),
     "root_values": ("(the root's Q values)", "choice", {"choices": ROOT_VALUES}),
     "expected_cost_budget": ("(true = charge c_hat with the expected cost, false = paper)", "switch", {}),
+    "budget_allocation": ("(the look-ahead's share of the budget)", "choice", {"choices": BUDGET_ALLOCATIONS}),
 }
 REWARD_RULES: dict[str, Rule] = {
     "r_goal": ("(reward)", "float", {}),
@@ -479,13 +485,14 @@ PAPER_CC_POMCP_OVERRIDES = MappingProxyType({
     "fix_outside_no_surface": 0,
     "expected_cost_budget": 0,
     "filter_spread_in_model": 0,
+    "budget_allocation": "whole",
 })
 
 PAPER_PLANNER_PARAMS = {
     "cc-pomcp": PlannerParams.of(**PAPER_CC_POMCP_OVERRIDES),
     "pomcp": PlannerParams.of(name="pomcp", r_goal=100.0, r_localize=-5.0, r_fail=-10.0, alpha=0.0,
                               lambda_step="constant", gamma=0.999, kappa=150.0, horizon="steps",
-                              mixture_tolerance="ucb", root_values="mean", c_hat=float("inf"),
+                              mixture_tolerance="ucb", root_values="mean", c_hat=float("inf"), budget_allocation="whole",
                               fix_outside_no_surface=0, expected_cost_budget=0, filter_spread_in_model=0),
 }
 # The product has no POMCP of its own: the paper's is the unconstrained comparison.

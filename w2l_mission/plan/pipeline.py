@@ -16,6 +16,7 @@ import numpy as np
 from w2l_mission.errors import NoSchedule, check_whole, input_error
 from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS, planner_entry
+from w2l_mission.plan.allocation import allocated_planners
 from w2l_mission.plan.candidates import RouteChoice, choose_route
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, WITHIN, Certified, Optimum, certify, estimated_success
 from w2l_mission.plan.schedule import (
@@ -103,10 +104,13 @@ def mean_ci95(values) -> tuple[float, float]:
                                   else 0.0)
 
 
-def online_summary(auv, planner: str, params, *, runs: int, seed: int, max_steps: int) -> OnlineSummary:
-    """`runs` seeded online runs of `planner` on the vehicle (the true vehicle's noise included)."""
+def online_summary(auv, planner: str, params, *, runs: int, seed: int, max_steps: int,
+                   optimum: Optimum | None = None) -> OnlineSummary:
+    """`runs` seeded online runs of `planner` on the vehicle (the true vehicle's noise included), its budget
+    allocated by `optimum` where it allocates (`plan.allocation`)."""
     first = derived_seed(seed, ONLINE_STREAM)
-    records = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner=planner)
+    records = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner=planner,
+                          policy=allocated_planners(auv, planner, params, optimum))
     mean, half = mean_ci95([r.localizations for r in records])
     if runs == 1:
         half = math.inf
@@ -215,12 +219,13 @@ def _planner_and_params(scenario, label: str, params):
 
 
 def _nominal_schedule(auv, scenario, planner: str, label: str, params, *, seed: int, keep_particles: bool,
-                      max_steps: int, progress, timings: dict) -> tuple[RunRecord, list[int], dict]:
+                      max_steps: int, progress, timings: dict, optimum: Optimum) -> tuple[RunRecord, list[int], dict]:
     """The planner's schedule along its nominal run, the run, and what its belief predicts for the schedule;
     `NoSchedule` where the run does not reach the goal or surfaces in a no-surface zone."""
     t0 = time.perf_counter()
+    allocated = allocated_planners(auv, planner, params, optimum)
     record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
-                       max_steps=max_steps, options=RunOptions(
+                       max_steps=max_steps, policy=None if allocated is None else allocated(), options=RunOptions(
                            nominal=True, keep_particles=keep_particles, name=scenario.name,
                            progress=(lambda t, n: progress("nominal run", t, n)) if progress else None))
     timings["nominal_run_s"] = time.perf_counter() - t0
@@ -316,7 +321,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     else:
         record, schedule, predicted = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,
                                                         keep_particles=keep_particles, max_steps=max_steps,
-                                                        progress=progress, timings=timings)
+                                                        progress=progress, timings=timings, optimum=optimum)
         t0 = time.perf_counter()
         schedule, cert, repair = tighten(certifier, label, schedule, optimum)
         schedule, cert, repair["export"] = best_certified(certifier, label, schedule, cert, optimum)
@@ -330,7 +335,8 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
         if progress:
             progress("online runs", 0, 1)
         t0 = time.perf_counter()
-        online = online_summary(auv, planner, params, runs=online_runs, seed=seed, max_steps=max_steps)
+        online = online_summary(auv, planner, params, runs=online_runs, seed=seed, max_steps=max_steps,
+                                optimum=optimum)
         timings["online_s"] = time.perf_counter() - t0
     executions = (_review_executions(auv, schedule, runs=runs, seed=risk_seed, max_steps=max_steps)
                   if keep_particles else [])

@@ -11,6 +11,7 @@ the search's settings record (`search.pack_settings`) before anything reaches co
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 
@@ -62,10 +63,24 @@ _NO_DECISION_REASONS = {
 }
 
 
-class OnlinePlanner:
-    """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next."""
+class BudgetShare(Protocol):
+    """Where a constrained search's look-ahead ends short of the mission's end: the share of the mission's
+    remaining budget that the next `depth` horizon steps may spend (docs/DESIGN.md, "The budget allocated along
+    the mission"). The AUV's is the optimal fixed schedule's risk profile (`plan.allocation`)."""
 
-    def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner"):
+    def share(self, belief: np.ndarray, state, depth: int, budget: float) -> float:
+        """In [0, 1]: the reference's risk within the look-ahead over its risk from here to the end, the
+        reference planned for the mission's remaining `budget`."""
+
+
+class OnlinePlanner:
+    """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next.
+
+    With an `allocation` (CC-POMCP), `mission_c_hat` is the whole remaining mission's budget and each search is
+    given its look-ahead's share of it (`BudgetShare`); without one, the search is given the whole of it."""
+
+    def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner",
+                 allocation: BudgetShare | None = None):
         params = check_planner_params(params, source)
         if params.name not in ONLINE_PLANNERS:
             raise input_error(source, "name", f"{params.name!r} is not an online planner")
@@ -74,6 +89,8 @@ class OnlinePlanner:
         self.constrained = params.name == "cc-pomcp"
         self.lam = float(params.search.lambda_init) if self.constrained else 0.0
         self.c_hat = float(params.search.c_hat)
+        self.mission_c_hat = self.c_hat
+        self.allocation = allocation if self.constrained else None
         # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md, "The planners"); the
         # paper's horizon in steps is its depth as given.
         self.depth = (max(int(params.search.depth), int(problem.min_depth)) if params.search.horizon == "moves"
@@ -113,6 +130,9 @@ class OnlinePlanner:
         particles = np.ascontiguousarray(belief, dtype=STATE_DTYPE)
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
+        if self.allocation is not None:
+            self.c_hat = self.mission_c_hat * float(self.allocation.share(belief, state, self.depth,
+                                                                          self.mission_c_hat))
         status, action, a_lo, a_hi, p_lo, lam, nodes = self._search(self._model, particles, self.settings, self.lam,
                                                                     self.c_hat, self._root)
         if status != DECIDED:
@@ -142,5 +162,13 @@ class OnlinePlanner:
             if math.isnan(outcome.expected_cost):
                 raise ValueError("expected_cost_budget: observe() needs the step's expected cost C(b, a)")
             cost = outcome.expected_cost
-        self.c_hat = float(update_c_hat(self.c_hat, float(cost), float(self.params.search.gamma), decision.mixed,
-                                        decision.p_played, float(decision.root_qc[decision.other])))
+        gamma = float(self.params.search.gamma)
+        if self.allocation is not None:
+            # The mission's budget pays the step's expected cost, and the next search gets its share of it
+            # afresh: a mixture's correction is exact for one look-ahead's budget, not for the mission's.
+            self.mission_c_hat = float(update_c_hat(self.mission_c_hat, float(cost), gamma, False, 1.0, 0.0))
+            self.c_hat = self.mission_c_hat
+            return
+        self.c_hat = self.mission_c_hat = float(update_c_hat(self.c_hat, float(cost), gamma, decision.mixed,
+                                                             decision.p_played,
+                                                             float(decision.root_qc[decision.other])))
