@@ -5,8 +5,10 @@
 
 Per mission: the optimal fixed schedule for the budget (`w2l plan --planner optimal`: the DP's schedule refined
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
-vehicle (`plan.pipeline.online_summary`, the runs `w2l plan --online-runs` makes), with 95 % intervals: the
-failure rate by Clopper-Pearson, the fixes a run by the normal approximation. The run seeds derive from --seed
+vehicle (`plan.pipeline.online_summary`, the runs `w2l plan --online-runs` makes, its budget allocated by that
+optimum where the parameters ask for it: `--set r_fail=0.0 budget_allocation=reference`), and the optimal
+schedule flown on the same vehicles (its surfacings include those the arrival forces, as the online runs' do),
+with 95 % intervals: the failure rate by Clopper-Pearson, the surfacings a run by the normal approximation. The run seeds derive from --seed
 through the plan's own stream, so they are not the seeds any tuning used (tuning used 10000 + i).
 """
 

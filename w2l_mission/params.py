@@ -189,7 +189,7 @@ class SearchParams:
     mixture_tolerance: str = "stderr"  # the width: "stderr" (of Q_R - lambda Q_C) or "ucb" (the paper's u(a))
     root_values: str = "greedy"       # the root's Q: "greedy" (every node below at its best action) or "mean"
     expected_cost_budget: int = 1     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
-    budget_allocation: str = "reference"  # what of the mission's budget one look-ahead may spend (BUDGET_ALLOCATIONS)
+    budget_allocation: str = "whole"  # what of the mission's budget one look-ahead may spend (BUDGET_ALLOCATIONS)
 
 
 @dataclass(frozen=True)
@@ -485,14 +485,13 @@ PAPER_CC_POMCP_OVERRIDES = MappingProxyType({
     "fix_outside_no_surface": 0,
     "expected_cost_budget": 0,
     "filter_spread_in_model": 0,
-    "budget_allocation": "whole",
 })
 
 PAPER_PLANNER_PARAMS = {
     "cc-pomcp": PlannerParams.of(**PAPER_CC_POMCP_OVERRIDES),
     "pomcp": PlannerParams.of(name="pomcp", r_goal=100.0, r_localize=-5.0, r_fail=-10.0, alpha=0.0,
                               lambda_step="constant", gamma=0.999, kappa=150.0, horizon="steps",
-                              mixture_tolerance="ucb", root_values="mean", c_hat=float("inf"), budget_allocation="whole",
+                              mixture_tolerance="ucb", root_values="mean", c_hat=float("inf"),
                               fix_outside_no_surface=0, expected_cost_budget=0, filter_spread_in_model=0),
 }
 # The product has no POMCP of its own: the paper's is the unconstrained comparison.
@@ -504,6 +503,9 @@ register_planner("cc-pomcp", "cc-pomcp", kind=ONLINE, constrained=True,
                  description="CC-POMCP bounding the whole mission's failure probability, c_hat = 0.10")
 register_planner("cc-pomcp-paper", "cc-pomcp", PAPER_CC_POMCP_OVERRIDES,
                  description="CC-POMCP, the paper's parameters (discounted, c_hat = 0.10; docs/THRESHOLD.md)")
+register_planner("cc-pomcp-allocated", "cc-pomcp", {"r_fail": 0.0, "budget_allocation": "reference"},
+                 description="CC-POMCP with no failure price, each look-ahead spending its share of the budget by "
+                             "the optimal fixed schedule (w2l plan only)")
 register_planner("pomcp", "pomcp", kind=ONLINE, description="POMCP, paper parameters (no cost constraint)")
 for _k in (1, 2, 3):
     register_planner(f"m{_k}", f"m{_k}", kind=STATIC, every_k=_k,

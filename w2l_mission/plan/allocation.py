@@ -42,9 +42,6 @@ class ReferenceAllocation:
         ahead = float(self.remaining[here])
         if ahead <= 0.0:
             return 1.0
-        import os
-        if os.environ.get("W2L_UNSCALED"):
-            return min(1.0, (ahead - float(self.remaining[min(here + int(depth), last)])) / budget) if budget > 0 else 0.0
         return (ahead - float(self.remaining[min(here + int(depth), last)])) / ahead
 
 

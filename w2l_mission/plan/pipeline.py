@@ -104,8 +104,8 @@ def mean_ci95(values) -> tuple[float, float]:
                                   else 0.0)
 
 
-def online_summary(auv, planner: str, params, *, runs: int, seed: int, max_steps: int,
-                   optimum: Optimum | None = None) -> OnlineSummary:
+def online_summary(auv, planner: str, params, optimum: Optimum | None = None, *, runs: int, seed: int,
+                   max_steps: int) -> OnlineSummary:
     """`runs` seeded online runs of `planner` on the vehicle (the true vehicle's noise included), its budget
     allocated by `optimum` where it allocates (`plan.allocation`)."""
     first = derived_seed(seed, ONLINE_STREAM)
@@ -218,10 +218,12 @@ def _planner_and_params(scenario, label: str, params):
     return config.planner, default_params if params is None else resolve_params(config.planner, params)
 
 
-def _nominal_schedule(auv, scenario, planner: str, label: str, params, *, seed: int, keep_particles: bool,
-                      max_steps: int, progress, timings: dict, optimum: Optimum) -> tuple[RunRecord, list[int], dict]:
-    """The planner's schedule along its nominal run, the run, and what its belief predicts for the schedule;
-    `NoSchedule` where the run does not reach the goal or surfaces in a no-surface zone."""
+def _nominal_schedule(auv, scenario, optimum: Optimum, label: str, params, *, seed: int, keep_particles: bool,
+                      max_steps: int, progress, timings: dict) -> tuple[RunRecord, list[int], dict]:
+    """The schedule of the planner `params.name` along its nominal run (its budget allocated by `optimum`
+    where it allocates), the run, and what its belief predicts for the schedule; `NoSchedule` where the run
+    does not reach the goal or surfaces in a no-surface zone."""
+    planner = params.name
     t0 = time.perf_counter()
     allocated = allocated_planners(auv, planner, params, optimum)
     record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
@@ -319,9 +321,9 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     if planner_entry(planner).optimal:
         schedule, cert, repair = _optimal_export(optimum, certifier.c_hat)
     else:
-        record, schedule, predicted = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,
+        record, schedule, predicted = _nominal_schedule(auv, scenario, optimum, label, params, seed=seed,
                                                         keep_particles=keep_particles, max_steps=max_steps,
-                                                        progress=progress, timings=timings, optimum=optimum)
+                                                        progress=progress, timings=timings)
         t0 = time.perf_counter()
         schedule, cert, repair = tighten(certifier, label, schedule, optimum)
         schedule, cert, repair["export"] = best_certified(certifier, label, schedule, cert, optimum)
@@ -335,8 +337,7 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
         if progress:
             progress("online runs", 0, 1)
         t0 = time.perf_counter()
-        online = online_summary(auv, planner, params, runs=online_runs, seed=seed, max_steps=max_steps,
-                                optimum=optimum)
+        online = online_summary(auv, planner, params, optimum, runs=online_runs, seed=seed, max_steps=max_steps)
         timings["online_s"] = time.perf_counter() - t0
     executions = (_review_executions(auv, schedule, runs=runs, seed=risk_seed, max_steps=max_steps)
                   if keep_particles else [])

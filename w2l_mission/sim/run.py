@@ -61,8 +61,14 @@ def resolve_params(planner: str, params: PlannerParams | None, source: str = "pl
 
 
 def named_policy(planner: str, params: PlannerParams, model) -> Policy:
-    """The policy a planner's name stands for, on the planner's `model`."""
+    """The policy a planner's name stands for, on the planner's `model`. A CC-POMCP that allocates its budget
+    by the optimal fixed schedule needs that schedule, which `w2l plan` computes (`plan.allocation`): asked for
+    here, where there is none, it is refused rather than run with the whole budget in every look-ahead."""
     if planner in ONLINE_PLANNERS:
+        if planner == "cc-pomcp" and params.search.budget_allocation == "reference":
+            raise input_error("planner", "budget_allocation",
+                              "'reference' allocates the budget by the mission's optimal fixed schedule, which "
+                              "only `w2l plan` computes; use `w2l plan` (its online runs fly it), or 'whole' here")
         return OnlinePlanner(model.problem(), params)
     return StaticPlanner(planner)
 

@@ -1,0 +1,115 @@
+"""The mission's budget allocated along the route by the re-planned optimal fixed schedule (docs/DESIGN.md, "The
+budget allocated along the mission", `plan/allocation.py`)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from test_optimal import metric_channel  # noqa: F401  (a module fixture: the 700 m metric channel)
+from w2l_mission.params import default_params
+from w2l_mission.plan.allocation import ReferenceAllocation, allocated_planners, remaining_risk, schedule_from
+from w2l_mission.plan.optimal import estimated_success, leg_risks, optimal_schedules
+from w2l_mission.problems.auv.layout import FIXED
+from w2l_mission.problems.auv.policies import VehicleView
+from w2l_mission.solver.interface import Outcome
+from w2l_mission.solver.planner import OnlinePlanner
+from w2l_mission.solver.search import seed_numba
+
+
+@pytest.fixture(scope="module")
+def channel_legs(metric_channel):  # noqa: F811
+    scenario, auv = metric_channel
+    return auv, leg_risks(scenario, auv, auv.n_stations, runs=2000, seed=1)
+
+
+def _view(auv, progress: int, fixed: bool) -> VehicleView:
+    state = np.zeros(auv.state_dim)
+    state[FIXED] = 1.0 if fixed else 0.0
+    return VehicleView(state, True, progress)
+
+
+def test_the_profile_from_the_start_sums_to_the_dps_estimate_of_its_schedule(channel_legs):
+    """From the mission's start the reference is the DP's fewest-fix schedule within the budget, and the risk
+    profile's total is that schedule's estimated risk: the increments along each leg add up to the leg's risk,
+    to first order in the risks (the DP multiplies the legs' successes, the profile adds their risks)."""
+    _auv, legs = channel_legs
+    budget = 0.10
+    schedule = schedule_from(legs, 0, budget)
+    dp = optimal_schedules(legs, budget=budget, beyond=1)
+    assert schedule == next(s for s, p in dp if p <= budget)
+    remaining = remaining_risk(legs, 0, budget)
+    assert remaining[-1] == 0.0 and np.all(np.diff(remaining) <= 1e-12)
+    legs_sum = sum(legs.risk[a, b] for a, b in zip([0, *schedule], [*schedule, legs.risk.shape[0] - 1]))
+    assert remaining[0] == pytest.approx(legs_sum, abs=1e-9)
+    assert remaining[0] == pytest.approx(1.0 - estimated_success(legs, schedule), abs=0.2 * remaining[0])
+
+
+def test_after_a_fix_the_reference_is_solved_again_from_there_with_the_budget_left(channel_legs):
+    """The allocation re-plans only after a fix, from the fix's decision point and for the budget handed in:
+    between fixes the profile stays, and a smaller budget left after a fix asks for at least as many fixes."""
+    auv, legs = channel_legs
+    allocation = ReferenceAllocation(legs)
+    allocation.share(None, _view(auv, 0, fixed=False), 3, 0.10)
+    first = allocation.remaining.copy()
+    allocation.share(None, _view(auv, 2, fixed=False), 3, 0.02)       # no fix: the same reference
+    assert allocation.replanned_at == 0 and np.array_equal(allocation.remaining, first)
+    allocation.share(None, _view(auv, 3, fixed=True), 3, 0.02)        # fixed at 3: solved from 3 for 2 %
+    assert allocation.replanned_at == 3
+    assert np.array_equal(allocation.remaining, remaining_risk(legs, 3, 0.02))
+    assert len(schedule_from(legs, 3, 0.02)) >= len(schedule_from(legs, 3, 0.10))
+    assert all(s > 3 for s in schedule_from(legs, 3, 0.02))
+
+
+def test_the_share_is_the_references_risk_in_the_look_ahead_over_its_risk_to_the_end(channel_legs):
+    auv, legs = channel_legs
+    allocation = ReferenceAllocation(legs)
+    remaining = remaining_risk(legs, 0, 0.10)
+    for here, depth in [(0, 2), (1, 3), (4, 10)]:
+        share = allocation.share(None, _view(auv, here, fixed=False), depth, 0.10)
+        last = len(remaining) - 1
+        expected = 1.0 if remaining[here] <= 0 else (
+            (remaining[here] - remaining[min(here + depth, last)]) / remaining[here])
+        assert share == pytest.approx(expected) and 0.0 <= share <= 1.0
+    # a look-ahead that reaches the end may spend everything that is left
+    assert allocation.share(None, _view(auv, 0, fixed=False), 100, 0.10) == pytest.approx(1.0)
+
+
+class _Half:
+    """A stand-in allocation: every look-ahead may spend half of what is left."""
+
+    def share(self, belief, state, depth, budget):
+        return 0.5
+
+
+def test_the_planner_searches_with_its_share_and_the_mission_pays_the_steps_cost(channel_legs):
+    """With an allocation the search is given share x the mission's budget (the decision records it), and
+    after the step the mission's budget, not the search's, pays the step's expected cost c_t:
+    (C - c_t) / (1 - c_t)."""
+    auv, _legs = channel_legs
+    params = default_params("cc-pomcp").with_changes(simulations=200, r_fail=0.0)
+    planner = OnlinePlanner(auv.problem(), params, allocation=_Half())
+    belief = auv.initial_belief(200)
+    seed_numba(5)
+    decision = planner.decide(belief, _view(auv, 0, fixed=False))
+    assert decision.c_hat == pytest.approx(0.05)
+    planner.observe(decision, Outcome(0.0, 0.0, 0.01))
+    assert planner.mission_c_hat == pytest.approx((0.10 - 0.01) / 0.99)
+    assert planner.decide(belief, _view(auv, 0, fixed=False)).c_hat == pytest.approx(0.5 * (0.09 / 0.99))
+
+
+def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
+    auv, legs = channel_legs
+
+    class _Optimum:
+        schedule = [3]
+
+    _Optimum.legs = legs
+    asked = default_params("cc-pomcp").with_changes(budget_allocation="reference")
+    assert allocated_planners(auv, "cc-pomcp", asked, _Optimum()) is not None
+    made = allocated_planners(auv, "cc-pomcp", asked, _Optimum())()
+    assert isinstance(made.allocation, ReferenceAllocation)
+    assert allocated_planners(auv, "cc-pomcp", default_params("cc-pomcp"), _Optimum()) is None   # "whole"
+    assert allocated_planners(auv, "pomcp", asked, _Optimum()) is None
+    assert allocated_planners(auv, "cc-pomcp", asked, None) is None
+    assert math.isclose(made.mission_c_hat, 0.10)
