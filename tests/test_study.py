@@ -125,7 +125,8 @@ def test_summary_csv_columns_counts_and_ranges(study):
 def test_summary_markdown_and_figures(study):
     outdir, result = study
     text = (outdir / "summary.md").read_text()
-    assert text.count("\n| training |") == len(CONFIGS) and text.count("\n| tunnel |") == len(CONFIGS)
+    # a row per cell in the metrics table and in the intervals table
+    assert text.count("\n| training |") == 2 * len(CONFIGS) and text.count("\n| tunnel |") == 2 * len(CONFIGS)
     assert "w2l run " in text and "--seed " in text
     names = {p.name for p in (outdir / "figures").iterdir()}
     stems = ["failure_rates", "collision", "localizations"] + [f"heatmap_{e}" for e in ENVS]

@@ -41,6 +41,8 @@ BUILTIN_MISSIONS = {
     "stt": "stt.toml",
     "stt-paper": "stt-paper.toml",
     "stt-chart": "stt-chart.toml",
+    "stt-west": "stt-west.toml",
+    "stt-traffic": "stt-traffic.toml",
 }
 DATA_ENV = "W2L_DATA"          # a folder holding missions/ and maps/, overriding where they are looked for
 DATA_SHARE = Path("share") / "w2l-mission"   # where a (non-editable) install puts them: see data_root()
@@ -408,7 +410,7 @@ def builtin_mission_path(name: str) -> Path:
 
 
 def builtin_scenario(name: str) -> Scenario:
-    """One of the bundled missions: `training`, `training-nolanes`, `tunnel` (the study's grids) or `stt`."""
+    """One of the bundled missions (`BUILTIN_MISSIONS`): the study's grids and the real-map missions."""
     return load_scenario(builtin_mission_path(name))
 
 

@@ -1,6 +1,7 @@
 """`w2l study -o OUTDIR`: the planner comparison study (docs/DESIGN.md, "Metrics") over environments and configurations.
 
-    w2l study -o study/                                   # the paper's: 5 planners x 4 environments x 100 runs
+    w2l study -o study/                                   # the paper's: 6 planners x 4 environments x 100 runs
+    w2l study --envs stt stt-chart --runs 300 -o product/ # the product's, on real-map missions in metres
     w2l study --envs tunnel --planners cc-pomcp pomcp --runs 20 --simulations 500 -o quick/
     w2l study --resume -o study/                           # continue an interrupted study
     w2l study --dask tcp://scheduler:8786 -o study/        # on an existing Dask cluster
@@ -20,6 +21,7 @@ from w2l_mission.commands._options import whole_number
 from w2l_mission.errors import input_error
 from w2l_mission.params import minimum_of
 from w2l_mission.sim.configs import STUDY_CONFIGS
+from w2l_mission.study.spec import PRODUCT_CONFIGS
 
 
 def _names(values):
@@ -33,11 +35,12 @@ def register(subparsers, help_text: str) -> None:
     parser = subparsers.add_parser("study", help=help_text, description=help_text + ".")
     parser.add_argument("-o", "--output", default=None, metavar="OUTDIR", help="study folder (created; required)")
     parser.add_argument("--envs", nargs="+", default=None, metavar="ENV",
-                        help="environments (default: training training-nolanes tunnel stt-paper; any bundled mission by "
-                             "name, e.g. reef, the held-out map)")
+                        help="environments, each a bundled mission by its name, run in its own model (default: "
+                             "training training-nolanes tunnel stt-paper, the paper's; e.g. reef, the held-out map; "
+                             "stt, stt-chart, stt-west, stt-traffic, the real-map missions in metres)")
     parser.add_argument("--planners", nargs="+", default=None, metavar="CONFIG",
-                        help=f"planner configurations (default: {' '.join(STUDY_CONFIGS)}; "
-                             "--list-planners shows them all)")
+                        help=f"planner configurations (default: {' '.join(STUDY_CONFIGS)}; where every environment "
+                             f"is in the metric model {' '.join(PRODUCT_CONFIGS)}; --list-planners shows them all)")
     parser.add_argument("--runs", default=None, help="runs per environment and planner (default 100)")
     parser.add_argument("--seed", default=None, help="study seed (default 0); every run's seed derives from it")
     parser.add_argument("--simulations", default=None, help="override every planner's simulations per decision")
@@ -60,9 +63,11 @@ def handle(args) -> int:
     from w2l_mission.sim.configs import CONFIGS
     from w2l_mission.app.study import StudyRequest, run_study_job
     from w2l_mission.study import StudyOptions, replay_command
+    from w2l_mission.study.spec import SCHEDULE_CONFIGS
+    from w2l_mission.study.summary import interval_rows
 
     if args.list_planners:
-        for name, config in CONFIGS.items():
+        for name, config in {**CONFIGS, **SCHEDULE_CONFIGS}.items():
             overrides = ", ".join(f"{k}={v!r}" for k, v in config.overrides.items())
             print(f"{name:14s} {config.planner:9s} {config.description}" + (f" [{overrides}]" if overrides else ""))
         return 0
@@ -90,9 +95,13 @@ def handle(args) -> int:
     result, spec = outcome.result, outcome.result.spec
     print(f"study: {len(result.lines)} runs ({result.executed} now, {result.resumed} resumed) in "
           f"{result.wall_s:.1f} s; summary in {result.outdir / 'summary.md'}")
-    for m in result.metrics:
-        print(f"  {m.env:17s} {m.config:10s} success {100 * m.success_rate:5.1f} %  failure {100 * m.failure_rate:5.1f} %"
-              f"  localizations {m.localizations_mean:5.1f}  collision {m.collision_pct_mean:6.1f} %")
+    print("  (95 % intervals: failure Wilson, fixes Student t)")
+    for m, row in zip(result.metrics, interval_rows(result)):
+        (f_lo, f_hi), (lo, hi) = row["failure_ci95"], row["fixes_ci95"]
+        print(f"  {m.env:17s} {m.config:14s} success {100 * m.success_rate:5.1f} %  failure {100 * m.failure_rate:5.1f} % "
+              f"[{100 * f_lo:4.1f}, {100 * f_hi:4.1f}]  fixes {m.localizations_mean:5.2f} [{lo:5.2f}, {hi:5.2f}]  "
+              f"collision {m.collision_pct_mean:6.1f} %")
     if result.lines:
-        print(f"replay a run, e.g.: {replay_command(result.lines[0], spec)}")
+        runnable = [line for line in result.lines if line["config"] not in SCHEDULE_CONFIGS] or result.lines
+        print(f"replay a run, e.g.: {replay_command(runnable[0], spec, result.outdir)}")
     return 0

@@ -16,14 +16,15 @@ from w2l_mission.errors import check_whole, input_error
 from w2l_mission.outputs import OutputSet
 from w2l_mission.signals import Interrupted
 from w2l_mission.sim import metrics as met
-from w2l_mission.sim.configs import get_config
 from w2l_mission.study.executors import _run_dask, _run_pool, _run_serial, _scenario, connect_dask, default_jobs
-from w2l_mission.study.spec import StudySpec, make_tasks, run_seed, study_params
+from w2l_mission.study.spec import (
+    SCHEDULE_CONFIGS, StudySpec, Task, make_tasks, schedule_seed, study_config, study_params, task_seed,
+)
 from w2l_mission.study.store import (
     FORMAT, MANIFEST_NAME, OWN_FILES, RESULTS_NAME, SUMMARY_FILES, ResultsWriter, _check_resumable,
     _clear_own_files, _load_manifest, _params_json, _write_manifest, read_results, spec_from_manifest,
 )
-from w2l_mission.study.summary import StudyResult, write_outputs
+from w2l_mission.study.summary import StudyResult, interval_rows, write_outputs
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ def run_study(spec: StudySpec, outdir: str | Path, options: StudyOptions | None 
     client = connect_dask(options.dask, options.dask_timeout_s) if options.dask else None
     try:
         if manifest is None:
-            manifest = _new_manifest(outdir, spec, params)
+            manifest = _new_manifest(outdir, spec, params, _schedules(spec, scenarios, params))
         session = _Session(outdir, spec, tasks, done, manifest, say, began)
         session.execute(options, jobs, client)
     finally:
@@ -75,6 +76,8 @@ def run_study(spec: StudySpec, outdir: str | Path, options: StudyOptions | None 
         say(f"{len(tasks) - len(all_lines)} runs still to do; continue with --resume")
         return result
     write_outputs(result, scenarios, figures=options.figures, command=options.command)
+    manifest["intervals"] = interval_rows(result)
+    _write_manifest(outdir, manifest)
     return result
 
 
@@ -101,7 +104,20 @@ def _open_folder(outdir: Path, spec: StudySpec, tasks, options: StudyOptions) ->
     return manifest, done
 
 
-def _new_manifest(outdir: Path, spec: StudySpec, params: dict) -> dict:
+def _schedules(spec: StudySpec, scenarios: dict, params: dict) -> dict:
+    """Every environment's optimal fixed schedule, where the study flies one (planned here before any run,
+    so that a mission none certifies on stops the study at once, and study.json says what was flown)."""
+    flown = [name for name in spec.configs if name in SCHEDULE_CONFIGS]
+    if not flown:
+        return {}
+    from w2l_mission.study.schedules import planned, schedule_json
+
+    seeds = {env: schedule_seed(spec.seed, env) for env in spec.envs}
+    return {env: schedule_json(planned(env, scenarios[env], params[(env, flown[0])], seeds[env])[1], seeds[env])
+            for env in spec.envs}
+
+
+def _new_manifest(outdir: Path, spec: StudySpec, params: dict, schedules: dict) -> dict:
     """A fresh study's folder: made, the study's own files of an earlier one cleared, study.json written."""
     outdir.mkdir(parents=True, exist_ok=True)
     _clear_own_files(outdir)
@@ -109,6 +125,8 @@ def _new_manifest(outdir: Path, spec: StudySpec, params: dict) -> dict:
                 "params": {env: {name: _params_json(params[(env, name)]) for name in spec.configs}
                            for env in spec.envs},
                 "sessions": []}
+    if schedules:
+        manifest["schedules"] = schedules
     _write_manifest(outdir, manifest)
     return manifest
 
@@ -198,5 +216,12 @@ def replay(outdir: str | Path, env: str, config: str, run: int, keep_particles: 
     scenario = _scenario(env)
     params = study_params(StudySpec(envs=(env,), configs=(config,), runs=1, seed=spec.seed,
                                     simulations=spec.simulations, particles=spec.particles), {env: scenario})
-    return run_scenario(scenario, get_config(config).planner, seed=run_seed(spec.seed, env, config, run),
-                        params=params[(env, config)], keep_particles=keep_particles)
+    seed = task_seed(spec.seed, env, config, run)
+    if config in SCHEDULE_CONFIGS:
+        from w2l_mission.study.schedules import run_schedule
+
+        task = Task(env, config, run, seed, study_config(config).planner, params[(env, config)],
+                    schedule_seed(spec.seed, env))
+        return run_schedule(task, scenario, keep_particles=keep_particles)
+    return run_scenario(scenario, study_config(config).planner, seed=seed, params=params[(env, config)],
+                        keep_particles=keep_particles)

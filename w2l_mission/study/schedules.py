@@ -1,0 +1,57 @@
+"""The fixed schedules a study flies (`spec.SCHEDULE_CONFIGS`): an environment's optimal fixed schedule, planned
+on the route the study's runs fly, under CC-POMCP's budget, and the re-planning baseline that starts from it.
+
+The optimum is planned once per process and environment (a few seconds on St. Thomas) from the study's seed,
+so every worker, a resumed study and a replay fly the same schedule; the study records it in study.json.
+"""
+
+from __future__ import annotations
+
+from w2l_mission.errors import NoSchedule
+from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, Optimum, find_optimum
+from w2l_mission.plan.replan import ReplanPolicy
+from w2l_mission.problems.auv import build_auv_model
+from w2l_mission.problems.auv.policies import SchedulePolicy
+from w2l_mission.sim.run import RunOptions, default_max_steps, run_model
+
+# the certification's executions and the leg passes': `w2l plan`'s defaults
+CERTIFY_RUNS = 1000
+LEG_RUNS = 2000
+
+_PLANNED: dict = {}
+
+
+def planned(env: str, scenario, params, seed: int) -> tuple[object, Optimum]:
+    """(the model, the optimal fixed schedule) of `env` for `params` (CC-POMCP's), planned with `seed`; once per
+    process. A NoSchedule where no schedule certifies within the budget."""
+    key = (env, int(seed), repr(params))
+    if key not in _PLANNED:
+        auv = build_auv_model(scenario, params)
+        n = auv.n_points
+        optimum = find_optimum(scenario, auv, n, float(params.search.c_hat), runs=CERTIFY_RUNS,
+                               max_runs=DEFAULT_MAX_RUNS, seed=int(seed), leg_runs=LEG_RUNS,
+                               max_steps=default_max_steps(n, scenario.model))
+        if optimum.schedule is None:
+            raise NoSchedule(f"{env}: no fixed schedule certifies within the budget c_hat = "
+                             f"{params.search.c_hat:g}; leave optimal and replan out of --planners", "--planners")
+        _PLANNED[key] = (auv, optimum)
+    return _PLANNED[key]
+
+
+def schedule_json(optimum: Optimum, seed: int) -> dict:
+    """What study.json records of an environment's optimal fixed schedule."""
+    cert = optimum.certified
+    return {"seed": int(seed), "fixes": optimum.fixes, "schedule": optimum.schedule, "verdict": cert.verdict,
+            "p_fail": cert.risk.p_fail, "p_fail_ci95": list(cert.risk.p_fail_ci95), "runs": cert.risk.runs}
+
+
+def run_schedule(task, scenario, keep_particles: bool = False):
+    """One run of a fixed-schedule task: the optimal schedule flown as it is, or re-planned after every fix."""
+    auv, optimum = planned(task.env, scenario, task.params, task.schedule_seed)
+    if task.config == "optimal":
+        policy = SchedulePolicy(optimum.schedule)
+    else:
+        policy = ReplanPolicy(optimum.legs, optimum.schedule, float(task.params.search.c_hat))
+    return run_model(auv, planner=task.planner, params=task.params, seed=task.seed,
+                     max_steps=default_max_steps(auv.n_points, scenario.model), policy=policy,
+                     options=RunOptions(name=getattr(scenario, "name", ""), keep_particles=keep_particles))
