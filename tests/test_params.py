@@ -118,10 +118,12 @@ def test_one_registry_gives_the_commands_choices_and_the_kinds():
 
 
 def test_the_optimal_schedule_is_a_planner_of_the_plan_only(capsys):
-    for argv in (["run", "training", "--planner", "optimal"],
-                 ["study", "-o", "/nonexistent/study", "--planners", "optimal"]):
-        assert main(argv) == 2
-        assert "'optimal' is a planner of `w2l plan` only" in one_line(capsys)
+    assert main(["run", "training", "--planner", "optimal"]) == 2
+    assert "'optimal' is a planner of `w2l plan` only" in one_line(capsys)
+    # the study flies it as a fixed schedule of its own (study.spec.SCHEDULE_CONFIGS), not as a run of `w2l run`
+    from w2l_mission.study import make_spec
+
+    assert make_spec(envs=["training"], configs=["optimal"]).configs == ("optimal",)
     with pytest.raises(W2LError, match="unknown planner configuration 'm9'"):
         params.planner_entry("m9")
 
