@@ -10,10 +10,10 @@ from test_optimal import metric_channel  # noqa: F401  (a module fixture: the 70
 from w2l_mission.params import default_params
 from w2l_mission.plan.allocation import ReferenceAllocation, allocated_planners, remaining_risk, schedule_from
 from w2l_mission.plan.optimal import estimated_success, leg_risks, optimal_schedules
-from w2l_mission.problems.auv.layout import FIXED
+from w2l_mission.problems.auv.layout import FIXED, LOCALIZE, MOVE
 from w2l_mission.problems.auv.policies import VehicleView
-from w2l_mission.solver.interface import Outcome
-from w2l_mission.solver.planner import OnlinePlanner
+from w2l_mission.solver.interface import Decision, Outcome
+from w2l_mission.solver.planner import OnlinePlanner, guided
 from w2l_mission.solver.search import seed_numba
 
 
@@ -38,7 +38,7 @@ def test_the_profile_from_the_start_sums_to_the_dps_estimate_of_its_schedule(cha
     schedule = schedule_from(legs, 0, budget)
     dp = optimal_schedules(legs, budget=budget, beyond=1)
     assert schedule == next(s for s, p in dp if p <= budget)
-    remaining = remaining_risk(legs, 0, budget)
+    remaining = remaining_risk(legs, 0, schedule)
     assert remaining[-1] == 0.0 and np.all(np.diff(remaining) <= 1e-12)
     legs_sum = sum(legs.risk[a, b] for a, b in zip([0, *schedule], [*schedule, legs.risk.shape[0] - 1]))
     assert remaining[0] == pytest.approx(legs_sum, abs=1e-9)
@@ -56,7 +56,8 @@ def test_after_a_fix_the_reference_is_solved_again_from_there_with_the_budget_le
     assert allocation.replanned_at == 0 and np.array_equal(allocation.remaining, first)
     allocation.share(None, _view(auv, 3, fixed=True), 3, 0.02)        # fixed at 3: solved from 3 for 2 %
     assert allocation.replanned_at == 3
-    assert np.array_equal(allocation.remaining, remaining_risk(legs, 3, 0.02))
+    assert allocation.schedule == schedule_from(legs, 3, 0.02)
+    assert np.array_equal(allocation.remaining, remaining_risk(legs, 3, allocation.schedule))
     assert len(schedule_from(legs, 3, 0.02)) >= len(schedule_from(legs, 3, 0.10))
     assert all(s > 3 for s in schedule_from(legs, 3, 0.02))
 
@@ -64,7 +65,7 @@ def test_after_a_fix_the_reference_is_solved_again_from_there_with_the_budget_le
 def test_the_share_is_the_references_risk_in_the_look_ahead_over_its_risk_to_the_end(channel_legs):
     auv, legs = channel_legs
     allocation = ReferenceAllocation(legs)
-    remaining = remaining_risk(legs, 0, 0.10)
+    remaining = remaining_risk(legs, 0, schedule_from(legs, 0, 0.10))
     for here, depth in [(0, 2), (1, 3), (4, 10)]:
         share = allocation.share(None, _view(auv, here, fixed=False), depth, 0.10)
         last = len(remaining) - 1
@@ -76,10 +77,13 @@ def test_the_share_is_the_references_risk_in_the_look_ahead_over_its_risk_to_the
 
 
 class _Half:
-    """A stand-in allocation: every look-ahead may spend half of what is left."""
+    """A stand-in reference: every look-ahead may spend half of what is left; it always moves."""
 
     def share(self, belief, state, depth, budget):
         return 0.5
+
+    def action(self, belief, state, budget):
+        return MOVE
 
 
 def test_the_planner_searches_with_its_share_and_the_mission_pays_the_steps_cost(channel_legs):
@@ -88,7 +92,7 @@ def test_the_planner_searches_with_its_share_and_the_mission_pays_the_steps_cost
     (C - c_t) / (1 - c_t)."""
     auv, _legs = channel_legs
     params = default_params("cc-pomcp").with_changes(simulations=200, r_fail=0.0)
-    planner = OnlinePlanner(auv.problem(), params, allocation=_Half())
+    planner = OnlinePlanner(auv.problem(), params, reference=_Half())
     belief = auv.initial_belief(200)
     seed_numba(5)
     decision = planner.decide(belief, _view(auv, 0, fixed=False))
@@ -108,8 +112,46 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
     asked = default_params("cc-pomcp").with_changes(budget_allocation="reference")
     assert allocated_planners(auv, "cc-pomcp", asked, _Optimum()) is not None
     made = allocated_planners(auv, "cc-pomcp", asked, _Optimum())()
-    assert isinstance(made.allocation, ReferenceAllocation)
+    assert isinstance(made.reference, ReferenceAllocation)
     assert allocated_planners(auv, "cc-pomcp", default_params("cc-pomcp"), _Optimum()) is None   # "whole"
     assert allocated_planners(auv, "pomcp", asked, _Optimum()) is None
     assert allocated_planners(auv, "cc-pomcp", asked, None) is None
     assert math.isclose(made.mission_c_hat, 0.10)
+
+
+def _searched(action, q_r, q_c, se, lam=10.0):
+    return Decision(action, action, action, 1.0, lam, 0.05, 100, np.array([60, 40]), np.array(q_r, float),
+                    np.array(q_c, float), np.array(se, float))
+
+
+def test_the_reference_decides_unless_the_search_shows_better_within_its_budget():
+    """`guided`: agreeing, the search's decision stands; disagreeing, it stands only where its action's
+    Q_R - lambda Q_C beats the reference's by nu standard errors of both and its Q_C is within the budget."""
+    agree = _searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.1, 0.1])
+    assert guided(agree, MOVE, 1.0, 0.05) is agree
+    # move is 3 - 10 * 0.04 = 2.6 better than the reference's localize, far beyond 2 x 0.5: it stands
+    clear = _searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.5, 0.5])
+    assert guided(clear, LOCALIZE, 1.0, 0.05).action == MOVE
+    # the same lead inside the noise (standard errors 2): the reference's fix is played, outright
+    noisy = guided(_searched(MOVE, [0.0, -3.0], [0.04, 0.0], [2.0, 2.0]), LOCALIZE, 1.0, 0.05)
+    assert (noisy.action, noisy.a_lo, noisy.a_hi, noisy.p_lo, noisy.mixed) == (LOCALIZE, LOCALIZE, LOCALIZE, 1.0, False)
+    # better on value but over the look-ahead's budget: the reference's
+    assert guided(_searched(MOVE, [0.0, -3.0], [0.06, 0.0], [0.1, 0.1], lam=1.0), LOCALIZE, 1.0, 0.05).action == LOCALIZE
+
+
+def test_w2l_run_refuses_an_allocated_cc_pomcp_in_one_line(capsys):
+    """`w2l run` has no optimal fixed schedule to allocate by: one line naming the field, exit 2."""
+    from w2l_mission.cli import main
+
+    assert main(["run", "stt", "--planner", "cc-pomcp-allocated"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "budget_allocation" in err and "Traceback" not in err
+
+
+def test_the_study_replays_an_allocated_run_through_its_schedule():
+    from w2l_mission.study.spec import make_spec, replay_command
+
+    spec = make_spec(envs=["stt"], configs=["cc-pomcp-allocated", "cc-pomcp"], runs=1)
+    line = {"env": "stt", "config": "cc-pomcp-allocated", "run": 0, "seed": 5}
+    assert "study import replay" in replay_command(line, spec)
+    assert replay_command({**line, "config": "cc-pomcp"}, spec).startswith("w2l run stt --planner cc-pomcp ")

@@ -527,6 +527,12 @@ def _params(table, planner: str) -> PlannerParams:
     return replace(table.get(planner, table["cc-pomcp"]), name=planner)
 
 
+def allocates_budget(planner: str, params: PlannerParams) -> bool:
+    """CC-POMCP asking for its budget allocated by the mission's optimal fixed schedule (docs/DESIGN.md, "The
+    budget allocated along the mission"): only a caller that has that schedule can fly it."""
+    return planner == "cc-pomcp" and params.search.budget_allocation == "reference"
+
+
 def default_params(planner: str) -> PlannerParams:
     """The product's parameters for a base planner; static planners share CC-POMCP's rewards."""
     return _params(DEFAULT_PLANNER_PARAMS, planner)

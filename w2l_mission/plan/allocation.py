@@ -10,12 +10,13 @@ its own risk.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
-from w2l_mission.plan.optimal import LegRisks, Optimum, optimal_schedules
+from w2l_mission.params import allocates_budget
+from w2l_mission.plan.optimal import LegRisks, Optimum
+from w2l_mission.plan.replan import best_tail
 from w2l_mission.problems.auv.layout import FIXED
+from w2l_mission.problems.auv.policies import NO_FIX, scheduled_action
 from w2l_mission.solver.planner import OnlinePlanner
 
 
@@ -27,16 +28,28 @@ class ReferenceAllocation:
 
     def __init__(self, legs: LegRisks):
         self.legs = legs
+        self.schedule: list[int] = []              # the current reference's fixes after `replanned_at`
         self.remaining: np.ndarray | None = None   # the current reference's risk after each decision point
         self.replanned_at: int | None = None
+
+    def _replan(self, state, budget: float) -> None:
+        here = max(int(state.progress), 0)
+        if self.remaining is None or (state.state[FIXED] > 0 and here != self.replanned_at):
+            self.schedule = schedule_from(self.legs, here, budget)
+            self.remaining = remaining_risk(self.legs, here, self.schedule)
+            self.replanned_at = here
+
+    def action(self, belief, state, budget: float) -> int:
+        """What the reference does now: localize where the vehicle has reached its next fix (or cannot move)."""
+        self._replan(state, budget)
+        later = [fix for fix in self.schedule if fix > self.replanned_at]
+        return int(scheduled_action(state.can_move, max(int(state.progress), 0), later[0] if later else NO_FIX))
 
     def share(self, belief, state, depth: int, budget: float) -> float:
         """The reference's risk over the next `depth` decision points from the vehicle's, over its risk from
         there to the end; 1 where the reference takes no risk beyond (the window may spend all that is left)."""
+        self._replan(state, budget)
         here = max(int(state.progress), 0)
-        if self.remaining is None or (state.state[FIXED] > 0 and here != self.replanned_at):
-            self.remaining = remaining_risk(self.legs, here, budget)
-            self.replanned_at = here
         last = len(self.remaining) - 1
         here = min(here, last)
         ahead = float(self.remaining[here])
@@ -47,27 +60,19 @@ class ReferenceAllocation:
 
 def schedule_from(legs: LegRisks, fixed_at: int, budget: float) -> list[int]:
     """The fewest fixes after a fix at `fixed_at` (0: the mission's start) whose DP estimate of the rest's risk
-    is within `budget` (else the least risky the DP found): `optimal_schedules` with the fix's own leg risks
-    as the start's."""
-    risk = legs.risk
-    if fixed_at > 0:
-        risk = risk.copy()
-        risk[0] = np.nan
-        risk[0, fixed_at + 1:] = legs.risk[fixed_at, fixed_at + 1:]
-    later = [c for c in legs.candidates if c > fixed_at]
-    options = optimal_schedules(replace(legs, risk=risk, candidates=later), budget=budget, beyond=1)
-    within = [schedule for schedule, p_fail in options if p_fail <= budget]
-    return within[0] if within else min(options, key=lambda option: option[1])[0]
+    is within `budget` (`plan.replan.best_tail`); where none is, a fix at every candidate after it, the most
+    the reference can do to bring the risk down."""
+    tail = best_tail(legs, fixed_at, budget)
+    return tail[0] if tail is not None else [c for c in legs.candidates if c > fixed_at]
 
 
-def remaining_risk(legs: LegRisks, fixed_at: int, budget: float) -> np.ndarray:
-    """`remaining[p]`: the probability that the reference from a fix at `fixed_at` fails after decision point p
-    (the leg risks' increments along its legs summed), non-increasing, 0 at the last point and before
+def remaining_risk(legs: LegRisks, fixed_at: int, schedule: list[int]) -> np.ndarray:
+    """`remaining[p]`: the probability that `schedule`, flown from a fix at `fixed_at`, fails after decision
+    point p (the leg risks' increments along its legs summed), non-increasing, 0 at the last point and before
     `fixed_at` equal to its value there."""
     risk = legs.risk
     n = risk.shape[0]
     hazard = np.zeros(n)
-    schedule = schedule_from(legs, fixed_at, budget)
     for start, end in zip([fixed_at, *schedule], [*schedule, n - 1]):
         before = 0.0
         for p in range(start + 1, end + 1):
@@ -83,7 +88,7 @@ def allocated_planners(auv, planner: str, params, optimum: Optimum | None):
     """A maker of `planner`'s policy for a run (`seeded_runs`'s `policy`) that allocates the budget by
     `optimum`, or None where the planner runs as its name says: not CC-POMCP, `budget_allocation = "whole"`, or
     no reference schedule."""
-    if planner != "cc-pomcp" or params.search.budget_allocation != "reference" or optimum is None:
+    if not allocates_budget(planner, params) or optimum is None:
         return None
     legs = optimum.legs
-    return lambda: OnlinePlanner(auv.problem(), params, allocation=ReferenceAllocation(legs))
+    return lambda: OnlinePlanner(auv.problem(), params, reference=ReferenceAllocation(legs))

@@ -25,7 +25,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from w2l_mission.errors import check_whole, input_error
-from w2l_mission.params import ONLINE_PLANNERS, PLANNERS, ModelParams, PlannerParams, default_params
+from w2l_mission.params import (
+    ONLINE_PLANNERS, PLANNERS, ModelParams, PlannerParams, allocates_budget, default_params,
+)
 from w2l_mission.problems.auv.layout import ACTION_NAMES, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
 from w2l_mission.problems.auv.policies import StaticPlanner, view_of
 from w2l_mission.sim.record import RunRecord, step_limit
@@ -62,13 +64,14 @@ def resolve_params(planner: str, params: PlannerParams | None, source: str = "pl
 
 def named_policy(planner: str, params: PlannerParams, model) -> Policy:
     """The policy a planner's name stands for, on the planner's `model`. A CC-POMCP that allocates its budget
-    by the optimal fixed schedule needs that schedule, which `w2l plan` computes (`plan.allocation`): asked for
-    here, where there is none, it is refused rather than run with the whole budget in every look-ahead."""
+    by the optimal fixed schedule needs that schedule, which `w2l plan` and the study compute
+    (`plan.allocation`): asked for here, where there is none, it is refused rather than run with the whole
+    budget in every look-ahead."""
     if planner in ONLINE_PLANNERS:
-        if planner == "cc-pomcp" and params.search.budget_allocation == "reference":
+        if allocates_budget(planner, params):
             raise input_error("planner", "budget_allocation",
                               "'reference' allocates the budget by the mission's optimal fixed schedule, which "
-                              "only `w2l plan` computes; use `w2l plan` (its online runs fly it), or 'whole' here")
+                              "only `w2l plan` and the study compute; use one of them, or 'whole' here")
         return OnlinePlanner(model.problem(), params)
     return StaticPlanner(planner)
 

@@ -11,6 +11,7 @@ the search's settings record (`search.pack_settings`) before anything reaches co
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -63,24 +64,43 @@ _NO_DECISION_REASONS = {
 }
 
 
-class BudgetShare(Protocol):
-    """Where a constrained search's look-ahead ends short of the mission's end: the share of the mission's
-    remaining budget that the next `depth` horizon steps may spend (docs/DESIGN.md, "The budget allocated along
-    the mission"). The AUV's is the optimal fixed schedule's risk profile (`plan.allocation`)."""
+class Reference(Protocol):
+    """A reference policy for a constrained search whose look-ahead ends short of the mission's end
+    (docs/DESIGN.md, "The budget allocated along the mission"); the AUV's is the optimal fixed schedule, solved
+    again after every fix (`plan.allocation`)."""
 
     def share(self, belief: np.ndarray, state, depth: int, budget: float) -> float:
-        """In [0, 1]: the reference's risk within the look-ahead over its risk from here to the end, the
-        reference planned for the mission's remaining `budget`."""
+        """In [0, 1]: the share of the mission's remaining `budget` that the next `depth` horizon steps may
+        spend: the reference's risk within them over its risk from here to the end."""
+
+    def action(self, belief: np.ndarray, state, budget: float) -> int:
+        """The reference's action now."""
+
+
+def guided(decision: Decision, reference_action: int, nu: float, c_hat: float) -> Decision:
+    """The search's decision where it agrees with the reference or shows its own action better by more than
+    nu standard errors of both estimates (of Q_R - lambda Q_C) within the look-ahead's budget; else the
+    reference's action, played outright. Where the search cannot tell its choice from the reference's, the
+    reference, which sees the whole mission, decides (safe policy improvement over a baseline)."""
+    a, ref = decision.action, int(reference_action)
+    if a == ref or decision.root_qr.shape[0] <= max(a, ref) or decision.root_n[ref] == 0:
+        return decision
+    value = decision.root_qr - decision.lam * decision.root_qc
+    margin = nu * (decision.root_se[a] + decision.root_se[ref])
+    if value[a] > value[ref] + margin and decision.root_qc[a] <= c_hat:
+        return decision
+    return replace(decision, action=ref, a_lo=ref, a_hi=ref, p_lo=1.0)
 
 
 class OnlinePlanner:
     """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next.
 
-    With an `allocation` (CC-POMCP), `mission_c_hat` is the whole remaining mission's budget and each search is
-    given its look-ahead's share of it (`BudgetShare`); without one, the search is given the whole of it."""
+    With a `reference` (CC-POMCP), `mission_c_hat` is the whole remaining mission's budget, each search is given
+    its look-ahead's share of it and the reference's action stands unless the search shows better (`guided`);
+    without one, the search is given the whole of it."""
 
     def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner",
-                 allocation: BudgetShare | None = None):
+                 reference: Reference | None = None):
         params = check_planner_params(params, source)
         if params.name not in ONLINE_PLANNERS:
             raise input_error(source, "name", f"{params.name!r} is not an online planner")
@@ -90,7 +110,7 @@ class OnlinePlanner:
         self.lam = float(params.search.lambda_init) if self.constrained else 0.0
         self.c_hat = float(params.search.c_hat)
         self.mission_c_hat = self.c_hat
-        self.allocation = allocation if self.constrained else None
+        self.reference = reference if self.constrained else None
         # A horizon in moves is at least the problem's longest risky stretch (docs/DESIGN.md, "The planners"); the
         # paper's horizon in steps is its depth as given.
         self.depth = (max(int(params.search.depth), int(problem.min_depth)) if params.search.horizon == "moves"
@@ -130,9 +150,9 @@ class OnlinePlanner:
         particles = np.ascontiguousarray(belief, dtype=STATE_DTYPE)
         if particles.ndim != 2 or particles.shape[0] == 0:
             raise ValueError("root particles must be a non-empty (N, state_dim) array")
-        if self.allocation is not None:
-            self.c_hat = self.mission_c_hat * float(self.allocation.share(belief, state, self.depth,
-                                                                          self.mission_c_hat))
+        if self.reference is not None:
+            self.c_hat = self.mission_c_hat * float(self.reference.share(belief, state, self.depth,
+                                                                         self.mission_c_hat))
         status, action, a_lo, a_hi, p_lo, lam, nodes = self._search(self._model, particles, self.settings, self.lam,
                                                                     self.c_hat, self._root)
         if status != DECIDED:
@@ -140,8 +160,12 @@ class OnlinePlanner:
             raise NoDecision(f"no decision possible: {reason.format(state=particles[0].tolist())}")
         self.lam = lam
         root = self._root
-        return Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                        root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy())
+        decision = Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
+                            root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy())
+        if self.reference is None:
+            return decision
+        return guided(decision, self.reference.action(belief, state, self.mission_c_hat),
+                      float(self.params.search.nu), self.c_hat)
 
     def observe(self, decision: Decision, outcome: Outcome) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).
@@ -163,7 +187,7 @@ class OnlinePlanner:
                 raise ValueError("expected_cost_budget: observe() needs the step's expected cost C(b, a)")
             cost = outcome.expected_cost
         gamma = float(self.params.search.gamma)
-        if self.allocation is not None:
+        if self.reference is not None:
             # The mission's budget pays the step's expected cost, and the next search gets its share of it
             # afresh: a mixture's correction is exact for one look-ahead's budget, not for the mission's.
             self.mission_c_hat = float(update_c_hat(self.mission_c_hat, float(cost), gamma, False, 1.0, 0.0))

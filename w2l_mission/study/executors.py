@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from w2l_mission import signals
 from w2l_mission.errors import W2LError, input_error
 from w2l_mission.outputs import pid_alive
+from w2l_mission.params import allocates_budget
 from w2l_mission.study.spec import SCHEDULE_CONFIGS, Task
 from w2l_mission.study.store import record_summary
 
@@ -39,6 +40,10 @@ def execute(task: Task) -> dict:
         from w2l_mission.study.schedules import run_schedule
 
         record = run_schedule(task, _scenario(task.env))
+    elif allocates_budget(task.planner, task.params):
+        from w2l_mission.study.schedules import run_allocated
+
+        record = run_allocated(task, _scenario(task.env))
     else:
         record = run_scenario(_scenario(task.env), task.planner, seed=task.seed, params=task.params)
     return record_summary(record, env=task.env, config=task.config, run=task.run,

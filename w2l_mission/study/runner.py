@@ -14,6 +14,7 @@ from pathlib import Path
 
 from w2l_mission.errors import check_whole, input_error
 from w2l_mission.outputs import OutputSet
+from w2l_mission.params import allocates_budget
 from w2l_mission.signals import Interrupted
 from w2l_mission.sim import metrics as met
 from w2l_mission.study.executors import _run_dask, _run_pool, _run_serial, _scenario, connect_dask, default_jobs
@@ -217,11 +218,15 @@ def replay(outdir: str | Path, env: str, config: str, run: int, keep_particles: 
     params = study_params(StudySpec(envs=(env,), configs=(config,), runs=1, seed=spec.seed,
                                     simulations=spec.simulations, particles=spec.particles), {env: scenario})
     seed = task_seed(spec.seed, env, config, run)
+    task = Task(env, config, run, seed, study_config(config).planner, params[(env, config)],
+                schedule_seed(spec.seed, env))
     if config in SCHEDULE_CONFIGS:
         from w2l_mission.study.schedules import run_schedule
 
-        task = Task(env, config, run, seed, study_config(config).planner, params[(env, config)],
-                    schedule_seed(spec.seed, env))
         return run_schedule(task, scenario, keep_particles=keep_particles)
+    if allocates_budget(task.planner, task.params):
+        from w2l_mission.study.schedules import run_allocated
+
+        return run_allocated(task, scenario, keep_particles=keep_particles)
     return run_scenario(scenario, study_config(config).planner, seed=seed, params=params[(env, config)],
                         keep_particles=keep_particles)

@@ -8,6 +8,7 @@ so every worker, a resumed study and a replay fly the same schedule; the study r
 from __future__ import annotations
 
 from w2l_mission.errors import NoSchedule
+from w2l_mission.plan.allocation import allocated_planners
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, Optimum, find_optimum
 from w2l_mission.plan.replan import ReplanPolicy
 from w2l_mission.problems.auv import build_auv_model
@@ -43,6 +44,16 @@ def schedule_json(optimum: Optimum, seed: int) -> dict:
     cert = optimum.certified
     return {"seed": int(seed), "fixes": optimum.fixes, "schedule": optimum.schedule, "verdict": cert.verdict,
             "p_fail": cert.risk.p_fail, "p_fail_ci95": list(cert.risk.p_fail_ci95), "runs": cert.risk.runs}
+
+
+def run_allocated(task, scenario, keep_particles: bool = False):
+    """One run of CC-POMCP with its budget allocated by the environment's optimal fixed schedule, the one the
+    study's schedule rows fly."""
+    auv, optimum = planned(task.env, scenario, task.params, task.schedule_seed)
+    return run_model(auv, planner=task.planner, params=task.params, seed=task.seed,
+                     max_steps=default_max_steps(auv.n_points, scenario.model),
+                     policy=allocated_planners(auv, task.planner, task.params, optimum)(),
+                     options=RunOptions(name=getattr(scenario, "name", ""), keep_particles=keep_particles))
 
 
 def run_schedule(task, scenario, keep_particles: bool = False):

@@ -38,7 +38,7 @@ SCHEDULE_CONFIGS = {
 }
 # The product's study, the default where every environment is a mission in the metric model: the online
 # planner, the fixed schedule it is measured against, the re-planning baseline and the static policies.
-PRODUCT_CONFIGS = ("cc-pomcp", "optimal", "replan", "m1", "m2", "m3")
+PRODUCT_CONFIGS = ("cc-pomcp", "cc-pomcp-allocated", "optimal", "replan", "m1", "m2", "m3")
 
 
 def study_config(name: str) -> PlannerConfig:
@@ -164,8 +164,11 @@ def make_tasks(spec: StudySpec, params: dict[tuple[str, str], PlannerParams]) ->
 
 def replay_command(line: dict, spec: StudySpec, folder="OUTDIR") -> str:
     """A shell command that replays the run of a results line on its own, giving the same record (a fixed
-    schedule's row replays with `study.replay`, which plans its schedule first)."""
-    if line["config"] in SCHEDULE_CONFIGS:
+    schedule's row, or a CC-POMCP allocating its budget by one, replays with `study.replay`, which plans the
+    schedule first)."""
+    config = line["config"]
+    allocated = study_config(config).overrides.get("budget_allocation") == "reference"
+    if config in SCHEDULE_CONFIGS or allocated:
         return (f"python -c \"from w2l_mission.study import replay; print(replay('{folder}', '{line['env']}', "
                 f"'{line['config']}', {line['run']}).outcome)\"")
     extra = "".join(f" --{k} {v}" for k, v in (("simulations", spec.simulations), ("particles", spec.particles))
