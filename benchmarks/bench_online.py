@@ -2,6 +2,7 @@
 
     python benchmarks/bench_online.py [--runs 300] [--seed 2026] [--missions stt stt-chart stt-west]
                                       [--set r_fail=0.0 depth=16 ...]
+                                      [--nav learn_from_fixes=1 along_track_pct=1 error_scale_range=1,4 ...]
 
 Per mission: the optimal fixed schedule for the budget (`w2l plan --planner optimal`: the DP's schedule refined
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
@@ -14,10 +15,11 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import fields, replace
 
 from _common import cpu_name  # benchmarks/ is on sys.path when run as a script
 
-from w2l_mission.params import FIELD_TYPES
+from w2l_mission.params import FIELD_TYPES, NavigationParams
 from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, find_optimum
 from w2l_mission.plan.pipeline import RISK_STREAM, derived_seed, online_summary
 from w2l_mission.problems.auv import build_auv_model
@@ -27,8 +29,21 @@ from w2l_mission.sim.run import default_max_steps
 from w2l_mission.params import check_planner_params
 
 
-def one_mission(name: str, runs: int, seed: int, overrides: dict) -> dict:
+def navigation_overrides(items) -> dict:
+    """`[vehicle.navigation]` fields as FIELD=VALUE (a range as low,high), typed as NavigationParams has them."""
+    types = {f.name: type(f.default) for f in fields(NavigationParams)}
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        kind = types[key]
+        out[key] = tuple(float(v) for v in value.split(",")) if kind is tuple else kind(value)
+    return out
+
+
+def one_mission(name: str, runs: int, seed: int, overrides: dict, navigation: dict | None = None) -> dict:
     scenario = load_scenario(resolve_mission(name)) if name.endswith(".toml") else builtin_scenario(name)
+    if navigation:
+        scenario = replace(scenario, navigation=replace(scenario.navigation, **navigation))
     _config, params = scenario_params(scenario, "cc-pomcp")
     params = check_planner_params(params.with_changes(**overrides))
     auv = build_auv_model(scenario, params)
@@ -49,18 +64,22 @@ def main() -> None:
     parser.add_argument("--missions", nargs="+", default=["stt", "stt-chart", "missions/stt-west.toml"])
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="CC-POMCP parameters to change (PlannerParams fields), e.g. r_fail=0.0")
+    parser.add_argument("--nav", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="[vehicle.navigation] fields to change, e.g. learn_from_fixes=1 error_scale_range=1,4")
     args = parser.parse_args()
+    navigation = navigation_overrides(args.nav)
     types = FIELD_TYPES
     overrides = {}
     for item in args.set:
         key, _, value = item.partition("=")
         overrides[key] = {"float": float, "int": int, "str": str}[types[key]](value)
-    print(f"CPU: {cpu_name()}; {args.runs} online runs per mission, seed {args.seed}, changed: {overrides or 'none'}")
+    print(f"CPU: {cpu_name()}; {args.runs} online runs per mission, seed {args.seed}, changed: {overrides or 'none'}, "
+          f"navigation: {navigation or 'as the mission'}")
     print("| mission | c_hat | optimal fixed: fixes | its P(failure) [95 %] | online CC-POMCP: fixes [95 %] | "
           "its P(failure) [95 %] | online - optimum |")
     print("|---|---|---|---|---|---|---|")
     for name in args.missions:
-        row = one_mission(name, args.runs, args.seed, overrides)
+        row = one_mission(name, args.runs, args.seed, overrides, navigation)
         opt, onl = row["optimum"], row["online"]
         o_risk = opt.certified.risk
         lo, hi = onl.p_fail_ci95

@@ -19,12 +19,12 @@ from w2l_mission.plan.schedule import estimate_risk
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, GOAL, LOCALIZE, MOVE, STATUS, TC, TR
 from w2l_mission.problems.auv.metric.kernels import (
-    CUR_E, CUR_N, ERROR_SCALE, RATE_ALONG, RATE_CROSS, SCALED_STATE_DIM, STATE_DIM,
+    CUR_E, CUR_N, ERROR_SCALE, FIX_BINS, RATE_ALONG, RATE_CROSS, SCALED_STATE_DIM, STATE_DIM,
 )
 from w2l_mission.problems.auv.metric.navigator import EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of
 from w2l_mission.scenario import scenario_from_grid
 
-from test_navigation import every_metres, refused_in_one_line, stt_at, write_mission
+from test_navigation import channel, every_metres, refused_in_one_line, stt_at, write_mission
 
 CC = paper_params("cc-pomcp")
 LEARNING = NavigationParams(model="metric", learn_from_fixes=1)
@@ -246,10 +246,50 @@ def test_an_error_scale_known_as_a_range_is_drawn_once_per_run_and_carried():
     assert belief.shape[1] == SCALED_STATE_DIM and 0.5 <= belief[:, ERROR_SCALE].min()
     vehicle = ranged.initial_state(None)
     ranged.belief_move(belief, vehicle)
+    ranged.true_step(vehicle, MOVE, ranged.nominal_draws())
+    ranged.true_step(vehicle, LOCALIZE, ranged.nominal_draws())
     ranged.belief_fix(belief, vehicle)
-    assert belief[:, ERROR_SCALE].std() > 0.3   # each particle keeps its own scale
+    assert belief[:, ERROR_SCALE].std() > 0.3   # each particle keeps its own scale: one short leg tells little
     scaled_rates = belief[:, RATE_ALONG] / (sigma * belief[:, ERROR_SCALE])
     assert abs(np.std(scaled_rates) - 1.0) < 0.06
+
+
+def _fly_and_fix(auv, legs: int, seed: int, particles: int):
+    """The vehicle flies `legs` legs from the start and takes a fix, the belief following it; (vehicle, belief)."""
+    rng = np.random.default_rng(seed)
+    vehicle = auv.initial_state(rng)
+    belief = auv.initial_belief(particles)
+    for _ in range(legs):
+        auv.belief_move(belief, vehicle)
+        auv.true_step(vehicle, MOVE, auv.draws(rng))
+    auv.true_step(vehicle, LOCALIZE, auv.draws(rng))
+    auv.belief_fix(belief, vehicle)
+    return vehicle, belief
+
+
+def test_a_weighed_fix_on_a_linear_gaussian_case_is_the_kalman_posterior():
+    """A scale known exactly ([2, 2]) keeps the errors linear-Gaussian, so the learning navigator's Kalman
+    posterior is the exact posterior; the belief's weighed, resampled and shrunk particles (`weigh_fix`, which
+    knows nothing of the filter) must match it: the position and the current, mean and covariance."""
+    auv = build_auv_model(open_sea(replace(LEARNING, error_scale_range=(2.0, 2.0))), CC)
+    np.random.seed(21)
+    vehicle, belief = _fly_and_fix(auv, legs=3, seed=20, particles=40000)
+    slots = [TR, TC, CUR_E, CUR_N]
+    hypotheses = belief[:, slots]
+    estimate = np.array([vehicle[DR], vehicle[DC], vehicle[EST_E], vehicle[EST_N]])
+    p = covariance_of(vehicle)[:4, :4]
+    sd = np.sqrt(np.diag(p))
+    distinct = len(np.unique(belief[:, CUR_E]))
+    assert distinct == len(belief)   # the shrinkage parts every copy
+    # the weights leave fewer effective draws than particles: a loose but failing-where-wrong tolerance
+    assert np.all(np.abs(hypotheses.mean(axis=0) - estimate) < 0.1 * sd), (hypotheses.mean(axis=0), estimate)
+    ratio = np.sqrt(np.diag(np.cov(hypotheses.T))) / sd
+    assert np.all(np.abs(ratio - 1.0) < 0.08), ratio
+    correlation = np.corrcoef(hypotheses.T)
+    kalman = p / np.outer(sd, sd)
+    assert np.all(np.abs(correlation - kalman) < 0.08), (correlation, kalman)
+    # the prior was wider: the fix taught the current
+    assert np.all(np.sqrt(np.diag(p))[2:] < 0.9 * LEARNING.current_sigma_m_s)
 
 
 def test_a_scale_range_of_one_value_is_that_many_times_the_errors():
@@ -283,3 +323,56 @@ def test_with_learning_the_optimal_schedule_of_st_thomas_needs_fewer_fixes():
         assert result.optimum.certified.verdict == "within"
         fixes[name] = len(result.optimum.schedule)
     assert fixes["on"] < fixes["off"] <= 4, fixes   # 4: the optimum before learning and the any-angle route
+
+
+# --- what a fix shows: the tree's observation and the online policy ---------------------------------------
+
+
+def test_a_fix_that_can_teach_is_observed_as_its_innovations_bin():
+    """Where the scale is a range, a fix's observation is the bin of its normalized innovation: about equally
+    likely bins at the range's root mean square scale, low bins for a small scale, high for a large one (what
+    lets the tree's children after a fix hold different plans). Without a range a fix is one symbol."""
+    nav = NavigationParams(model="metric", velocity_reference="ground", along_track_pct=1.0, cross_track_pct=1.0)
+    ranged = build_auv_model(open_sea(replace(nav, error_scale_range=(1.0, 4.0))), CC)
+    plain = build_auv_model(open_sea(nav), CC)
+    rms = np.sqrt((1.0 + 4.0 + 16.0) / 3.0)
+    counts = {}
+    for scale in (1.0, rms, 4.0):
+        rng = np.random.default_rng(30)
+        states = ranged.initial_states(3000, rng)
+        seen = np.zeros(FIX_BINS, np.int64)
+        for state in states:
+            state[ERROR_SCALE] = scale
+            state[RATE_ALONG], state[RATE_CROSS] = rng.standard_normal(2) * 0.01 * scale
+            for _ in range(8):
+                ranged.true_step(state, MOVE, ranged.draws(rng))
+            seen[ranged.true_step(state, LOCALIZE, ranged.draws(rng))[2]] += 1
+        counts[scale] = seen / len(states)
+    assert np.all(np.abs(counts[rms] - 1.0 / FIX_BINS) < 0.05), counts[rms]
+    assert counts[1.0][0] > 0.7 and counts[4.0][-1] > 0.5, counts
+    state = plain.initial_state(np.random.default_rng(31))
+    plain.true_step(state, MOVE, plain.nominal_draws())
+    assert plain.true_step(state, LOCALIZE, plain.draws(np.random.default_rng(32)))[2] == 0
+
+
+def test_what_a_fix_revealed_changes_the_online_policys_next_fixes():
+    """The planner knows the cross-track drift only as [1, 4] x 1 %, in a 150 m channel 6 km long; the same
+    seeds flown by a vehicle whose scale is 1 and by one whose scale is 4 take their first fix at the same
+    station (nothing told them apart before it), and after it the small revealed error calls for its next fix
+    later than the large one, and for fewer fixes. Without weighing the fix both would fly the same decisions."""
+    from w2l_mission.sim.run import default_max_steps, run_model
+
+    nav = NavigationParams(model="metric", velocity_reference="ground", along_track_pct=1.0, cross_track_pct=1.0)
+    scene = channel(replace(nav, error_scale_range=(1.0, 4.0)), width_cells=3, length_cells=120)
+    planner = build_auv_model(scene, CC)
+    fixes = {}
+    for name, scale in (("small", (1.0, 1.01)), ("large", (3.95, 4.0))):
+        vehicle = build_auv_model(channel(replace(nav, error_scale_range=scale), width_cells=3, length_cells=120), CC)
+        runs = [run_model(planner, planner="cc-pomcp", params=CC, seed=seed, vehicle=vehicle,
+                          max_steps=default_max_steps(planner.n_points, scene.model)) for seed in range(6)]
+        fixes[name] = [[k for k, a in enumerate(r.actions) if a == "localize"] for r in runs]
+    pairs = [(a, b) for a, b in zip(fixes["small"], fixes["large"]) if len(a) >= 2 and len(b) >= 2]
+    assert len(pairs) >= 3, fixes
+    assert all(a[0] == b[0] for a, b in pairs), fixes
+    assert np.mean([a[1] - a[0] for a, _ in pairs]) > 1.3 * np.mean([b[1] - b[0] for _, b in pairs]), fixes
+    assert np.mean([len(a) for a, _ in pairs]) + 1.5 <= np.mean([len(b) for _, b in pairs]), fixes

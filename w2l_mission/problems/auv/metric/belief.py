@@ -13,9 +13,10 @@ from numba import njit
 
 from w2l_mission.problems.auv.layout import ACTIVE, CAUSE_NONE, DC, DR, FAILED, FIXED, GOAL, MOVE, STATUS, TC, TR
 from w2l_mission.problems.auv.metric.kernels import (
-    CUR_E, CUR_N, ERROR_SCALE, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_LEARN, MF_RATE_VARIANCE_SCALE, MF_RATES_PERSIST,
-    MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, RATE_ALONG, RATE_CROSS, SAFE,
-    STATE_DIM, TARGET, metric_sim_step, station, surfacing, surfacing_risk,
+    CUR_E, CUR_N, ERROR_SCALE, GPS_C, GPS_R, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_LEARN, MF_RATE_VARIANCE_SCALE,
+    MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_SURFACE_DRIFT_SIGMA,
+    MF_SURFACE_TIME, RATE_ALONG, RATE_CROSS, SAFE, STATE_DIM, TARGET, forecast_current, metric_sim_step, station,
+    surfacing, surfacing_risk,
 )
 from w2l_mission.problems.auv.metric.navigator import (
     EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of, prior_covariance, psd_factor, reset_navigator,
@@ -59,11 +60,12 @@ def _draw_prior(out, mi, mf):
 @njit(cache=True, nogil=True)
 def share_vehicle(particles, vehicle):
     """The dead-reckoned position, target and fix flag are the vehicle's own, the same in every particle, and so
-    is a learning navigator's state (its estimates and covariance)."""
+    is what the vehicle knows of its fixes (the last GPS reading, the distance since) and a learning navigator's
+    state (its estimates and covariance). The error scale is each particle's own."""
     for k in range(particles.shape[0]):
         particles[k, DR], particles[k, DC] = vehicle[DR], vehicle[DC]
         particles[k, TARGET], particles[k, FIXED], particles[k, STATUS] = vehicle[TARGET], vehicle[FIXED], ACTIVE
-        for i in range(EST_E, particles.shape[1]):
+        for i in range(GPS_R, particles.shape[1]):
             particles[k, i] = vehicle[i]
 
 
@@ -128,12 +130,145 @@ def fix_risk(particles, vehicle, mi, mf):
     return lost / n
 
 
+# Liu and West's shrinkage of the resampled parameters (2001), a = (3 delta - 1) / (2 delta) at their discount
+# delta = 0.95: the kernel keeps the weighted posterior's mean and covariance, and moves each copy by
+# sqrt(1 - a^2) of the posterior's spread, so that copies of one ancestor part
+SHRINK = (3.0 * 0.95 - 1.0) / (2.0 * 0.95)
+N_PERSISTENT = 5   # what a fix weighs: the error scale, the current's error (east, north), persistent rates
+
+
+@njit(cache=True, nogil=True)
+def _surfaced_at(particle, mi, mf):
+    """Where a particle would read its GPS fix, less the wind's and the GPS's errors: its position before the
+    surfacing plus the drift of the forecast and its own current over the surface time."""
+    t = mf[MF_SURFACE_TIME]
+    east, north = forecast_current(mi, mf, particle[TR], particle[TC])
+    return particle[TR] - (north + particle[CUR_N]) * t, particle[TC] + (east + particle[CUR_E]) * t
+
+
+@njit(cache=True, nogil=True)
+def _persistent(particle, out):
+    out[0], out[1], out[2] = particle[ERROR_SCALE], particle[CUR_E], particle[CUR_N]
+    out[3], out[4] = particle[RATE_ALONG], particle[RATE_CROSS]
+
+
+@njit(cache=True, nogil=True)
+def fix_weights(particles, vehicle, mi, mf):
+    """Each particle's GPS likelihood of the fix the vehicle read (`GPS_R`, `GPS_C`), normalized: the reading is
+    where the particle surfaced plus the wind's drift and the GPS error, both Gaussian and its own, so the
+    likelihood is exact given the particle's position and current."""
+    n = particles.shape[0]
+    wind = mf[MF_SURFACE_DRIFT_SIGMA] * mf[MF_SURFACE_TIME]
+    inverse = 0.5 / (mf[MF_GPS_SIGMA] ** 2 + wind * wind)
+    log_w = np.empty(n)
+    for k in range(n):
+        m_r, m_c = _surfaced_at(particles[k], mi, mf)
+        log_w[k] = -((vehicle[GPS_R] - m_r) ** 2 + (vehicle[GPS_C] - m_c) ** 2) * inverse
+    w = np.exp(log_w - log_w.max())
+    return w / w.sum()
+
+
+@njit(cache=True, nogil=True)
+def _weighted_moments(particles, w, persist):
+    """Mean and covariance of the persistent errors under the weights (the rates' rows zero unless they
+    persist: drawn anew at the fix, they are not the fix's to learn)."""
+    n_theta = N_PERSISTENT if persist else 3
+    theta = np.empty(N_PERSISTENT)
+    mean = np.zeros(N_PERSISTENT)
+    cov = np.zeros((N_PERSISTENT, N_PERSISTENT))
+    for k in range(particles.shape[0]):
+        _persistent(particles[k], theta)
+        for i in range(n_theta):
+            mean[i] += w[k] * theta[i]
+    for k in range(particles.shape[0]):
+        _persistent(particles[k], theta)
+        for i in range(n_theta):
+            for j in range(n_theta):
+                cov[i, j] += w[k] * (theta[i] - mean[i]) * (theta[j] - mean[j])
+    return mean, cov
+
+
+@njit(cache=True, nogil=True)
+def _systematic(w):
+    """Systematic resampling's ancestors (one uniform): each particle copied floor or ceil of N w times."""
+    n = w.shape[0]
+    out = np.empty(n, np.int64)
+    u = np.random.random() / n
+    total = w[0]
+    j = 0
+    for k in range(n):
+        target = u + k / n
+        while total < target and j < n - 1:
+            j += 1
+            total += w[j]
+        out[k] = j
+    return out
+
+
+@njit(cache=True, nogil=True)
+def weigh_fix(particles, vehicle, mi, mf):
+    """A fix where what it shows can teach (the scale known only as a range): the particles weighted by their
+    GPS likelihood (`fix_weights`) and resampled, their persistent errors (scale, current, rates where they
+    persist) shrunk towards the weighted posterior's mean with Liu and West's kernel (`SHRINK`), which keeps
+    its mean and covariance: no spread is added that the posterior does not have (docs/DESIGN.md, "The
+    belief"). Each particle's true position is then drawn from its own exact posterior given the reading (its
+    surfacing point and the wind's drift against the GPS error); rates that do not persist are drawn anew at
+    its own scale."""
+    n = particles.shape[0]
+    w = fix_weights(particles, vehicle, mi, mf)
+    persist = mf[MF_RATES_PERSIST] > 0.0
+    n_theta = N_PERSISTENT if persist else 3
+    mean, cov = _weighted_moments(particles, w, persist)
+    factor = psd_factor(cov)
+    ancestors = _systematic(w)
+    before = particles.copy()
+    wind = mf[MF_SURFACE_DRIFT_SIGMA] * mf[MF_SURFACE_TIME]
+    gps2 = mf[MF_GPS_SIGMA] ** 2
+    gain = wind * wind / (wind * wind + gps2)
+    spread = np.sqrt(wind * wind * gps2 / (wind * wind + gps2))
+    kick = np.sqrt(1.0 - SHRINK * SHRINK)
+    theta = np.empty(N_PERSISTENT)
+    z = np.empty(N_PERSISTENT)
+    low, high = mf[MF_SCALE_LOW], mf[MF_SCALE_HIGH]
+    for k in range(n):
+        particles[k, :] = before[ancestors[k]]
+        m_r, m_c = _surfaced_at(particles[k], mi, mf)
+        _persistent(particles[k], theta)
+        for i in range(n_theta):
+            z[i] = standard_normal()
+        for i in range(n_theta):
+            moved = SHRINK * theta[i] + (1.0 - SHRINK) * mean[i]
+            for j in range(i + 1):
+                moved += kick * factor[i, j] * z[j]
+            theta[i] = moved
+        # the scale stays in its range, reflected at its ends
+        scale = theta[0]
+        if high > low:
+            while scale < low or scale > high:
+                scale = 2.0 * low - scale if scale < low else 2.0 * high - scale
+        particles[k, ERROR_SCALE] = scale
+        particles[k, CUR_E], particles[k, CUR_N] = theta[1], theta[2]
+        if persist:
+            particles[k, RATE_ALONG], particles[k, RATE_CROSS] = theta[3], theta[4]
+        else:
+            particles[k, RATE_ALONG] = mf[MF_SIGMA_ALONG] * scale * standard_normal()
+            particles[k, RATE_CROSS] = mf[MF_SIGMA_CROSS] * scale * standard_normal()
+        particles[k, TR] = m_r + gain * (vehicle[GPS_R] - m_r) + spread * standard_normal()
+        particles[k, TC] = m_c + gain * (vehicle[GPS_C] - m_c) + spread * standard_normal()
+        particles[k, SAFE] = 0.0
+    share_vehicle(particles, vehicle)
+
+
 @njit(cache=True, nogil=True)
 def belief_fix(particles, vehicle, mi, mf):
-    """After a fix (the vehicle's new dead-reckoned position): the true position is the fix less a GPS error,
-    the error rates start anew (where they persist each particle keeps its own), each particle keeps its
-    current. A learning navigator's Kalman posterior is exact for the model's linear-Gaussian errors, so
-    there the particles are drawn from it: position, current and rates (docs/DESIGN.md, "The belief")."""
+    """After a fix (the vehicle's new dead-reckoned position): where the error scale is known only as a range,
+    the fix is weighed (`weigh_fix`). Otherwise the true position is the fix less a GPS error, the error rates
+    start anew (where they persist each particle keeps its own), each particle keeps its current; a learning
+    navigator's Kalman posterior is exact for the model's linear-Gaussian errors, so there the particles are
+    drawn from it: position, current and rates (docs/DESIGN.md, "The belief")."""
+    if mf[MF_SCALED] > 0.0:
+        weigh_fix(particles, vehicle, mi, mf)
+        return
     share_vehicle(particles, vehicle)
     if mf[MF_LEARN] > 0.0:
         factor = psd_factor(covariance_of(vehicle))
@@ -180,7 +315,8 @@ def _tie_caches() -> None:
     from w2l_mission._cache import depends_on
 
     depends_on((grid_module, layout_module, kernels_module, navigator_module, ziggurat_module),
-               navigator_prior, _draw_prior, share_vehicle, belief_move, fix_risk, belief_fix, initial_particles)
+               navigator_prior, _draw_prior, share_vehicle, belief_move, fix_risk, _surfaced_at, _persistent,
+               fix_weights, _weighted_moments, _systematic, weigh_fix, belief_fix, initial_particles)
 
 
 _tie_caches()

@@ -16,11 +16,12 @@ from w2l_mission.model_registry import register
 from w2l_mission.params import NavigationParams, PlannerParams
 from w2l_mission.problems.auv.builders import reward_bounds, traffic_array, with_route_horizon
 from w2l_mission.problems.auv.metric.kernels import (
-    LAND_CODE, MF_CELL, MF_CURRENT_DRIFTS_DR, MF_CURRENT_E, MF_CURRENT_N, MF_CURRENT_SIGMA, MF_CURRENT_VARIES,
-    MF_FINE_CELL, MF_FIX_OUTSIDE_NS, MF_GOAL_RADIUS, MF_GPS_SIGMA, MF_HEADER, MF_INV_CELL, MF_INV_CORRELATION_TIME,
-    MF_INV_FINE, MF_INV_SPEED, MF_LEARN, MF_NO_REPEAT_FIX, MF_R_FAIL, MF_R_GOAL, MF_R_LOC, MF_R_MOVE, MF_RANDOM_WALK,
-    MF_RATE_VARIANCE_SCALE, MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS,
-    MF_SPEED, MF_SURFACE_DRIFT_SIGMA, MF_SURFACE_TIME, NO_SURFACE_BASE, SCALED_STATE_DIM, STATE_DIM,
+    FIX_BINS, LAND_CODE, MF_CELL, MF_CURRENT_DRIFTS_DR, MF_CURRENT_E, MF_CURRENT_N, MF_CURRENT_SIGMA,
+    MF_CURRENT_VARIES, MF_FINE_CELL, MF_FIX_BINS, MF_FIX_OUTSIDE_NS, MF_GOAL_RADIUS, MF_GPS_SIGMA, MF_HEADER,
+    MF_INV_CELL, MF_INV_CORRELATION_TIME, MF_INV_FINE, MF_INV_SPEED, MF_LEARN, MF_NO_REPEAT_FIX, MF_R_FAIL, MF_R_GOAL,
+    MF_R_LOC, MF_R_MOVE, MF_RANDOM_WALK, MF_RATE_VARIANCE_SCALE, MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW,
+    MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_SPEED, MF_SURFACE_DRIFT_SIGMA, MF_SURFACE_TIME, NO_SURFACE_BASE,
+    SCALED_STATE_DIM, STATE_DIM,
 )
 from w2l_mission.problems.auv.metric.model import MetricModel
 from w2l_mission.problems.auv.metric.navigator import NAVIGATED_STATE_DIM
@@ -202,6 +203,7 @@ def _scalars(nav: NavigationParams, vehicle, planner: PlannerParams, collision: 
     scalars[MF_SCALE_LOW], scalars[MF_SCALE_HIGH], scalars[MF_SCALED] = low, high, float(_scaled(nav))
     # the root mean square of a uniform scale: what a navigator that does not know the run's scale expects
     scalars[MF_RATE_VARIANCE_SCALE] = math.sqrt((low * low + low * high + high * high) / 3.0)
+    scalars[MF_FIX_BINS] = float(FIX_BINS) if _scaled(nav) else 0.0
     return scalars
 
 

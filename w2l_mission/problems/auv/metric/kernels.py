@@ -12,7 +12,8 @@ State (float64[12]): true row_m, col_m | dead-reckoned row_m, col_m | status | f
 station the vehicle heads for) | along-track and cross-track error rates (metres of error per metre
 travelled, drawn at every fix) | the current's error east and north (m/s, drawn once per run) | a safe radius.
 After these, where the mission has them: the run's factor on the % errors where they are known only as a
-range (12), and a learning navigator's estimates, accumulators and covariance (`navigator.py`, 13-60). The
+range (12), the last GPS reading and the distance since the last fix (13-15), and a learning navigator's
+estimates, accumulators and covariance (`navigator.py`, 16-63). The
 particle filter is `belief.py`, the run's operations `model.py` (`MetricModel`), the route's stations
 `route.py`, the packing of the arrays `builder.py`.
 
@@ -38,9 +39,12 @@ the last fix). Without learning the current's error is not learnt from fixes; wi
 navigator's Kalman filter updates its estimates from the fix, the dead-reckoned position is its corrected
 one, and the vehicle steers with the estimates from then on (docs/DESIGN.md, "`metric`").
 
-A fix's observation in the tree is a single symbol: after a fix the error is reset, so what follows depends
-on the fix's exact position only through a few metres of offset from the route, while branching on it would
-spread the simulations over hundreds of children that none visits twice.
+A fix's observation in the tree is a single symbol where what it shows cannot change what follows (after a
+fix the error is reset, or a linear-Gaussian navigator's risk ahead depends on when the fixes were, not on
+what they showed), and branching on its exact position would spread the simulations over hundreds of children
+that none visits twice. Where the % errors' scale is known only as a range, a fix tells large from small: the
+observation is then the bin of the innovation's normalized square among FIX_BINS (`fix_bin`;
+docs/DESIGN.md, "What a fix shows, and the fixed schedule").
 """
 
 from __future__ import annotations
@@ -63,10 +67,15 @@ from w2l_mission.ziggurat import standard_normal
 
 TARGET, RATE_ALONG, RATE_CROSS, CUR_E, CUR_N, SAFE = 6, 7, 8, 9, 10, 11
 STATE_DIM = 12
-# after these, where the model has them: the run's error scale (an error known only as a range), then a
-# learning navigator's slots (`navigator.py`, from EST_E)
-ERROR_SCALE = 12
-SCALED_STATE_DIM = 13
+# after these, where the model has them: the run's error scale (an error known only as a range), the last
+# fix's GPS reading and the distance flown since the last fix (what the belief weighs a fix by and what the
+# tree observes of it), then a learning navigator's slots (`navigator.py`, from EST_E)
+ERROR_SCALE, GPS_R, GPS_C, SINCE_FIX = 12, 13, 14, 15
+SCALED_STATE_DIM = 16
+# A fix that can teach (the scale known as a range) is observed by the tree as one of FIX_BINS symbols: the
+# innovation's normalized square binned at its chi-square(2) quantiles (docs/DESIGN.md, "What a fix shows, and
+# the fixed schedule")
+FIX_BINS = 3
 N_DRAWS = 8  # per step: random walk along, across; GPS row, col; error rates along, across; surface drift row, col
 CEP50_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))   # circular error probable of a 2-D N(0, s^2 I) is 1.1774 s
 
@@ -84,8 +93,8 @@ MI_HEADER = 11
  MF_SPEED, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_SURFACE_TIME, MF_SURFACE_DRIFT_SIGMA,
  MF_GOAL_RADIUS, MF_FINE_CELL, MF_CELL, MF_CURRENT_VARIES, MF_CURRENT_E, MF_CURRENT_N, MF_INV_FINE,
  MF_INV_CELL, MF_INV_SPEED, MF_NO_REPEAT_FIX, MF_LEARN, MF_INV_CORRELATION_TIME, MF_RATES_PERSIST,
- MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE) = range(31)
-MF_HEADER = 31
+ MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE, MF_FIX_BINS) = range(32)
+MF_HEADER = 32
 # the collision raster's codes: clearance >= 0 (water), LAND_CODE, NO_SURFACE_BASE - clearance (no-surface)
 LAND_CODE = -1.0
 NO_SURFACE_BASE = -2.0
@@ -303,6 +312,8 @@ def move(state, z_along, z_cross, z_current_e, z_current_n, mi, mf):
     state[DR], state[DC] = s_r, s_c
     state[TARGET] = target + 1
     state[FIXED] = 0.0
+    if mf[MF_SCALED] > 0.0:
+        state[SINCE_FIX] += length
     reward = mf[MF_R_MOVE]
     learning = mf[MF_LEARN] > 0.0
     if length > 0.0:
@@ -397,9 +408,36 @@ def _navigator_fix(state, gps_r, gps_c, mi, mf):
 
 
 @njit(cache=True, nogil=True)
+def offset_normalized(state, gps_r, gps_c, mi, mf):
+    """A vehicle that does not learn: the squared offset between the GPS and where it believed it was (less the
+    forecast's drift since the fix, which it does not steer against), over the offset's predicted variance per
+    axis at the range's mean square scale: the current's error acting over the time since the fix and on the
+    surface, the rates over the distance, the random walk, the wind and the GPS."""
+    distance = state[SINCE_FIX]
+    t_surface = mf[MF_SURFACE_TIME]
+    t_current = distance * mf[MF_INV_SPEED] * mf[MF_CURRENT_DRIFTS_DR] + t_surface
+    east, north = forecast_current(mi, mf, state[DR], state[DC])
+    y_r = gps_r - state[DR] + north * t_current
+    y_c = gps_c - state[DC] - east * t_current
+    rates = 0.5 * (mf[MF_SIGMA_ALONG] ** 2 + mf[MF_SIGMA_CROSS] ** 2) * mf[MF_RATE_VARIANCE_SCALE] ** 2
+    variance = ((mf[MF_CURRENT_SIGMA] * t_current) ** 2 + rates * distance * distance
+                + mf[MF_RANDOM_WALK] ** 2 * distance + (mf[MF_SURFACE_DRIFT_SIGMA] * t_surface) ** 2
+                + mf[MF_GPS_SIGMA] ** 2)
+    return (y_r * y_r + y_c * y_c) / variance
+
+
+@njit(cache=True, nogil=True, inline="always")
+def fix_bin(normalized, bins):
+    """The bin of a normalized squared innovation among `bins` equally likely under chi-square(2): its CDF
+    1 - exp(-x / 2), times `bins`."""
+    return np.int64(min(bins - 1.0, bins * (1.0 - math.exp(-0.5 * normalized))))
+
+
+@njit(cache=True, nogil=True)
 def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_drift_c, mi, mf):
     """The localize of the module docstring, each error drawn by its N(0, 1) argument; `u` ~ U[0, 1) decides
-    the surfacing's risk (`surfacing`)."""
+    the surfacing's risk (`surfacing`). The observation is 0, or where a fix can teach (`MF_FIX_BINS`) the bin of
+    what it showed (`fix_bin`)."""
     reward = mf[MF_R_LOC]
     cause = surfacing(state, u, z_drift_r, z_drift_c, mi, mf)
     if cause != CAUSE_NONE:
@@ -407,10 +445,16 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     hit_r, hit_c = state[TR], state[TC]
     gps_r = hit_r + mf[MF_GPS_SIGMA] * z_gps_r
     gps_c = hit_c + mf[MF_GPS_SIGMA] * z_gps_c
+    observation = np.int64(0)
     if mf[MF_LEARN] > 0.0:
-        state[DR], state[DC] = _navigator_fix(state, gps_r, gps_c, mi, mf)
+        state[DR], state[DC], normalized = _navigator_fix(state, gps_r, gps_c, mi, mf)
     else:
+        normalized = offset_normalized(state, gps_r, gps_c, mi, mf) if mf[MF_FIX_BINS] > 0.0 else 0.0
         state[DR], state[DC] = gps_r, gps_c
+    if mf[MF_SCALED] > 0.0:
+        state[GPS_R], state[GPS_C], state[SINCE_FIX] = gps_r, gps_c, 0.0
+    if mf[MF_FIX_BINS] > 0.0:
+        observation = fix_bin(normalized, mf[MF_FIX_BINS])
     if mf[MF_RATES_PERSIST] == 0.0:
         if mf[MF_SCALED] > 0.0:
             scale = state[ERROR_SCALE]
@@ -422,7 +466,7 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     state[FIXED] = 1.0
     if np.int64(state[TARGET]) >= mi[MI_M]:
         state[TARGET] = mi[MI_M] - 1   # believed at the goal but not there: head for it from the fix
-    return reward, 0.0, np.int64(0), False, CAUSE_NONE
+    return reward, 0.0, observation, False, CAUSE_NONE
 
 
 @njit(cache=True, nogil=True)
@@ -520,7 +564,8 @@ def _tie_caches() -> None:
     depends_on((grid_module, layout_module, navigator_module, ziggurat_module),
                hazard_code, code_class, code_clearance, hazard_class, surface_class, surfacing_risk, traffic_draw,
                uniform_of_normal, track_hazard, _trace, forecast_current, station, move_available,
-               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, localize, transition,
+               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, offset_normalized, fix_bin,
+               localize, transition,
                sampled_transition)
 
 

@@ -42,13 +42,13 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-# State slots after the metric model's own (0-12): the navigator's estimates, its accumulators since the last
+# State slots after the metric model's own (0-15): the navigator's estimates, its accumulators since the last
 # fix, and its covariance (6 x 6, row-major, of x at the last fix).
-EST_E, EST_N, EST_ALONG, EST_CROSS = 13, 14, 15, 16
-ACC_TIME, ACC_DECAY, ACC_VAR, ACC_COV, ACC_INNOVATION, ACC_LENGTH, FIX_R, FIX_C = 17, 18, 19, 20, 21, 22, 23, 24
-COV = 25
+EST_E, EST_N, EST_ALONG, EST_CROSS = 16, 17, 18, 19
+ACC_TIME, ACC_DECAY, ACC_VAR, ACC_COV, ACC_INNOVATION, ACC_LENGTH, FIX_R, FIX_C = 20, 21, 22, 23, 24, 25, 26, 27
+COV = 28
 N_ERRORS = 6
-NAVIGATED_STATE_DIM = COV + N_ERRORS * N_ERRORS   # 61
+NAVIGATED_STATE_DIM = COV + N_ERRORS * N_ERRORS   # 64
 P_ROW, P_COL, DE_E, DE_N, DR_ALONG, DR_CROSS = range(N_ERRORS)
 
 # What a fix's update needs beyond the fix itself, one record (a numba named tuple): `surface_s` the time on the
@@ -162,7 +162,8 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     the surface drift the navigator predicts (forecast and estimated current over the surface time), `noise` the
     fix's `FixNoise`. Updates
     the estimates and the covariance in `state`, restarts the accumulators at the corrected position, and
-    returns it (row, col): the vehicle's new dead-reckoned position. Rates that do not persist are drawn anew
+    returns it (row, col), the vehicle's new dead-reckoned position, with the innovation's normalized square
+    y^T S^-1 y (chi-square with 2 degrees of freedom where the filter's model is the truth). Rates that do not persist are drawn anew
     at a fix, so the filter forgets them: estimate 0, covariance the prior's, uncorrelated."""
     n = N_ERRORS
     predict_covariance(state, dr_r - state[FIX_R], dr_c - state[FIX_C], noise.surface_s, noise.wind_m,
@@ -175,6 +176,7 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     s11 = state[COV + n * P_COL + P_COL] + g
     det = s00 * s11 - s01 * s01
     i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+    normalized = y_r * y_r * i00 + 2.0 * y_r * y_c * i01 + y_c * y_c * i11
     # the position rows of P (P H^T, by symmetry), before the update overwrites them
     rows = np.empty((2, n))
     for j in range(n):
@@ -204,7 +206,7 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
         state[COV + n * DR_ALONG + DR_ALONG] = noise.sigma_along * noise.sigma_along
         state[COV + n * DR_CROSS + DR_CROSS] = noise.sigma_cross * noise.sigma_cross
     _restart_accumulators(state, new_r, new_c)
-    return new_r, new_c
+    return new_r, new_c, normalized
 
 
 @njit(cache=True, nogil=True)
