@@ -376,3 +376,54 @@ def test_what_a_fix_revealed_changes_the_online_policys_next_fixes():
     assert all(a[0] == b[0] for a, b in pairs), fixes
     assert np.mean([a[1] - a[0] for a, _ in pairs]) > 1.3 * np.mean([b[1] - b[0] for _, b in pairs]), fixes
     assert np.mean([len(a) for a, _ in pairs]) + 1.5 <= np.mean([len(b) for _, b in pairs]), fixes
+
+
+# --- a current forecast that may be wrong in kind ---------------------------------------------------------
+
+FLOOD_OR_EBB = ((0.15, 0.0, 0.7), (-0.15, 0.0, 0.3))
+
+
+def test_a_current_that_may_be_flood_or_ebb_is_drawn_by_weight_and_a_fix_tells_which():
+    """Each run's current is one of the forecasts, drawn by weight, plus its error; the belief starts with the
+    mixture and, after one fix, puts nearly all its particles on the vehicle's own kind; the tree sees which
+    side of the mixture's mean the fix fell on."""
+    nav = NavigationParams(model="metric", current_sigma_m_s=0.02, current_mixture=FLOOD_OR_EBB)
+    auv = build_auv_model(open_sea(nav), CC)
+    states = auv.initial_states(4000, np.random.default_rng(40))
+    east = states[:, CUR_E] + 0.15 * 0.7 - 0.15 * 0.3   # the mean forecast is the constant one
+    assert abs(np.mean(east > 0.0) - 0.7) < 0.03 and abs(np.std(east[east > 0.0]) - 0.02) < 0.002
+    right = 0
+    sides = []
+    for seed in range(12):
+        np.random.seed(seed)
+        vehicle, belief = _fly_and_fix(auv, legs=5, seed=100 + seed, particles=1000)
+        flood = vehicle[CUR_E] > 0.0
+        right += np.mean((belief[:, CUR_E] > 0.0) == flood) > 0.95
+    assert right >= 11
+    for seed, flood in ((1, True), (2, False)):
+        state = auv.initial_state(None)
+        state[CUR_E] = 0.09 if flood else -0.21   # flood and ebb about the mean forecast of 0.06 m/s
+        rng = np.random.default_rng(seed)
+        for _ in range(5):
+            auv.true_step(state, MOVE, auv.draws(rng))
+        sides.append(auv.true_step(state, LOCALIZE, auv.draws(rng))[2] >= FIX_BINS)
+    assert sides[0] != sides[1]
+
+
+@pytest.mark.parametrize("navigation, fragments", [
+    ("current_mixture = [{ east_m_s = 0.2, weight = 0.6 }, { east_m_s = -0.2, weight = 0.3 }]",
+     ["vehicle.navigation.current_mixture[*].weight", "must sum to 1", "0.6 + 0.3 = 0.9"]),
+    ("current_mixture = [{ east_m_s = 0.2, weight = 1.0 }]", ["vehicle.navigation.current_mixture", "2 to 4"]),
+    ("current_east_m_s = 0.1\ncurrent_mixture = [{ east_m_s = 0.2, weight = 0.5 }, { weight = 0.5 }]",
+     ["vehicle.navigation.current_mixture", "remove current_east_m_s"]),
+    ("current_mixture = [{ east_m_s = 0.2, weight = 0.5 }, { eest_m_s = 0.1, weight = 0.5 }]",
+     ["vehicle.navigation.current_mixture[1]", "eest_m_s"]),
+])
+def test_bad_current_mixtures_give_one_line_and_exit_2(tmp_path, capsys, navigation, fragments):
+    refused_in_one_line(tmp_path, capsys, navigation, fragments)
+
+
+def test_a_mission_may_give_a_current_mixture(tmp_path):
+    mission = write_mission(tmp_path, "current_mixture = [{ east_m_s = 0.1, weight = 0.5 }, "
+                                      "{ east_m_s = -0.1, weight = 0.5 }]\nlearn_from_fixes = true")
+    assert main(["grid", str(mission), "-o", str(tmp_path / "out")]) == 0

@@ -33,6 +33,7 @@ from w2l_mission.params import (
     ERROR_SPECS,
     GROUP_CLASSES,
     GROUP_RULES,
+    MAX_CURRENT_COMPONENTS,
     PLANNER_RULES,
     PLANNERS,
     VELOCITY_REFERENCES,
@@ -319,6 +320,8 @@ NAVIGATION_RULES: dict[str, tuple[str, str, dict]] = {
                             "switch", {}),
     # [low, high]: read by `_scale_range`, not `_apply`
     "error_scale_range": ("(the run's factor on the % errors, [low, high])", "range", {"minimum": 0, "maximum": 100}),
+    # [{ east_m_s, north_m_s, weight }, ...]: read by `_current_mixture`, not `_apply`
+    "current_mixture": ("(forecasts that may each be the current's kind, with their weights)", "mixture", {}),
 }
 MODEL_RULES: dict[str, tuple[str, str, dict]] = {
     "p_move_ok": ("(probability)", "float", {"minimum": 0, "maximum": 1}),
@@ -371,11 +374,13 @@ def _navigation(check: _Checker, table: Mapping[str, Any], vehicle: VehicleParam
     base = NavigationParams(model="paper-grid" if synthetic else "metric")
     ranges = {key for key, (_unit, kind, _bounds) in NAVIGATION_RULES.items() if kind == "range"}
     check.keys(table, tuple(NAVIGATION_RULES), "vehicle.navigation")
-    nav = _apply(check, base, {k: v for k, v in table.items() if k not in ranges}, NAVIGATION_RULES,
-                 "vehicle.navigation", folder=folder)
+    nav = _apply(check, base, {k: v for k, v in table.items() if k not in ranges | {"current_mixture"}},
+                 NAVIGATION_RULES, "vehicle.navigation", folder=folder)
     for key in ranges & set(table):
         nav = replace(nav, **{key: _scale_range(check, table[key], f"vehicle.navigation.{key}",
                                                 **NAVIGATION_RULES[key][2])})
+    if "current_mixture" in table:
+        nav = replace(nav, current_mixture=_current_mixture(check, table))
     if nav.model == "metric" and nav.velocity_reference == "water" and not nav.current_raster:
         speed = math.hypot(nav.current_east_m_s, nav.current_north_m_s)
         if speed >= vehicle.speed_m_s:
@@ -384,6 +389,32 @@ def _navigation(check: _Checker, table: Mapping[str, Any], vehicle: VehicleParam
                               f"{vehicle.speed_m_s:g} m/s (vehicle.speed_m_s): it cannot make way against it. "
                               "Check the units (m/s, not knots) or the vehicle's speed")
     return nav
+
+
+def _current_mixture(check: _Checker, table: Mapping[str, Any]) -> tuple:
+    """[{ east_m_s, north_m_s, weight }, ...]: 2 to MAX_CURRENT_COMPONENTS forecasts whose weights sum to 1, in
+    place of the one forecast (current_east/north_m_s, current_raster)."""
+    field = "vehicle.navigation.current_mixture"
+    value = table["current_mixture"]
+    if not isinstance(value, list) or not 2 <= len(value) <= MAX_CURRENT_COMPONENTS:
+        raise check.error(field, f"must be a list of 2 to {MAX_CURRENT_COMPONENTS} tables "
+                                 f"{{ east_m_s = ..., north_m_s = ..., weight = ... }}, got {_show(value)}")
+    others = [key for key in ("current_east_m_s", "current_north_m_s", "current_raster") if key in table]
+    if others:
+        raise check.error(field, f"replaces the one forecast: remove {', '.join(others)} or the mixture")
+    components = []
+    for k, item in enumerate(value):
+        where = f"{field}[{k}]"
+        item = check.table(item, where)
+        check.keys(item, ("east_m_s", "north_m_s", "weight"), where)
+        components.append((check.number(item.get("east_m_s", 0.0), f"{where}.east_m_s", minimum=-10, maximum=10),
+                           check.number(item.get("north_m_s", 0.0), f"{where}.north_m_s", minimum=-10, maximum=10),
+                           check.number(item.get("weight"), f"{where}.weight", minimum=0, maximum=1)))
+    total = sum(weight for _east, _north, weight in components)
+    if abs(total - 1.0) > PROBABILITY_SUM_TOLERANCE:
+        shown = " + ".join(_fmt(weight) for _east, _north, weight in components)
+        raise check.error(f"{field}[*].weight", f"the weights must sum to 1, got {shown} = {_fmt(total)}")
+    return tuple(components)
 
 
 def _scale_range(check: _Checker, value: Any, field: str, *, minimum: float, maximum: float) -> tuple[float, float]:

@@ -40,6 +40,9 @@ ERROR_SPECS = ("1-sigma", "CEP50")
 VELOCITY_REFERENCES = ("water", "ground")
 
 
+MAX_CURRENT_COMPONENTS = 4   # the kinds a current forecast may be (`current_mixture`)
+
+
 @dataclass(frozen=True)
 class NavigationParams:
     """The vehicle's navigation error and the sea, in physical units (docs/DESIGN.md,
@@ -75,6 +78,9 @@ class NavigationParams:
                                           # bias, constant over the run; 0 = drawn anew at every fix
     error_scale_range: tuple[float, float] = (1.0, 1.0)  # the run's factor on along/cross_track_pct, known only
                                           # as this range: drawn uniformly once per run; (1, 1) = the figures as given
+    current_mixture: tuple = ()           # a forecast that may be wrong in kind: ((east, north, weight), ...) m/s,
+                                          # one component drawn per run by weight (weights sum to 1); replaces
+                                          # current_east/north_m_s; () = the one forecast
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,11 @@ from w2l_mission.problems.auv.layout import ACTIVE, CAUSE_NONE, DC, DR, FAILED, 
 from w2l_mission.problems.auv.metric.kernels import (
     CUR_E, CUR_N, ERROR_SCALE, GPS_C, GPS_R, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_LEARN, MF_RATE_VARIANCE_SCALE,
     MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_SURFACE_DRIFT_SIGMA,
-    MF_SURFACE_TIME, RATE_ALONG, RATE_CROSS, SAFE, STATE_DIM, TARGET, forecast_current, metric_sim_step, station,
-    surfacing, surfacing_risk,
+    MF_MIX_COV_EE, MF_MIX_COV_EN, MF_MIX_COV_NN, MF_MIX_N, MF_SURFACE_TIME, MF_WEIGH_FIX, RATE_ALONG, RATE_CROSS, SAFE,
+    STATE_DIM, TARGET, forecast_current, metric_sim_step, mixture_offset, station, surfacing, surfacing_risk,
 )
 from w2l_mission.problems.auv.metric.navigator import (
-    EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of, prior_covariance, psd_factor, reset_navigator,
+    DE_E, DE_N, EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of, prior_covariance, psd_factor, reset_navigator,
 )
 from w2l_mission.solver.interface import STATE_DTYPE
 from w2l_mission.ziggurat import standard_normal
@@ -30,7 +30,14 @@ def navigator_prior(mf):
     """A learning navigator's covariance at the start: its rates' variance that of the error scale's prior
     where the scale is known only as a range (E[s^2] sigma^2: it does not know the run's scale)."""
     v = mf[MF_RATE_VARIANCE_SCALE]
-    return prior_covariance(mf[MF_CURRENT_SIGMA], mf[MF_SIGMA_ALONG] * v, mf[MF_SIGMA_CROSS] * v)
+    prior = prior_covariance(mf[MF_CURRENT_SIGMA], mf[MF_SIGMA_ALONG] * v, mf[MF_SIGMA_CROSS] * v)
+    # a forecast that may be wrong in kind: the mixture's spread about its mean too (the navigator's Gaussian
+    # matches the mixture's first two moments)
+    prior[DE_E, DE_E] += mf[MF_MIX_COV_EE]
+    prior[DE_E, DE_N] += mf[MF_MIX_COV_EN]
+    prior[DE_N, DE_E] += mf[MF_MIX_COV_EN]
+    prior[DE_N, DE_N] += mf[MF_MIX_COV_NN]
+    return prior
 
 
 @njit(cache=True, nogil=True)
@@ -54,6 +61,10 @@ def _draw_prior(out, mi, mf):
         out[k, RATE_CROSS] = mf[MF_SIGMA_CROSS] * scale * standard_normal()
         out[k, CUR_E] = mf[MF_CURRENT_SIGMA] * standard_normal()
         out[k, CUR_N] = mf[MF_CURRENT_SIGMA] * standard_normal()
+        if mf[MF_MIX_N] > 0.0:
+            east, north = mixture_offset(mf, np.random.random())
+            out[k, CUR_E] += east
+            out[k, CUR_N] += north
         out[k, SAFE] = 0.0
 
 
@@ -207,7 +218,8 @@ def _systematic(w):
 
 @njit(cache=True, nogil=True)
 def weigh_fix(particles, vehicle, mi, mf):
-    """A fix where what it shows can teach (the scale known only as a range): the particles weighted by their
+    """A fix where what it shows can teach (the scale known only as a range, a current forecast that may be
+    wrong in kind): the particles weighted by their
     GPS likelihood (`fix_weights`) and resampled, their persistent errors (scale, current, rates where they
     persist) shrunk towards the weighted posterior's mean with Liu and West's kernel (`SHRINK`), which keeps
     its mean and covariance: no spread is added that the posterior does not have (docs/DESIGN.md, "The
@@ -266,7 +278,7 @@ def belief_fix(particles, vehicle, mi, mf):
     start anew (where they persist each particle keeps its own), each particle keeps its current; a learning
     navigator's Kalman posterior is exact for the model's linear-Gaussian errors, so there the particles are
     drawn from it: position, current and rates (docs/DESIGN.md, "The belief")."""
-    if mf[MF_SCALED] > 0.0:
+    if mf[MF_WEIGH_FIX] > 0.0:
         weigh_fix(particles, vehicle, mi, mf)
         return
     share_vehicle(particles, vehicle)

@@ -18,10 +18,11 @@ from w2l_mission.problems.auv.builders import reward_bounds, traffic_array, with
 from w2l_mission.problems.auv.metric.kernels import (
     FIX_BINS, LAND_CODE, MF_CELL, MF_CURRENT_DRIFTS_DR, MF_CURRENT_E, MF_CURRENT_N, MF_CURRENT_SIGMA,
     MF_CURRENT_VARIES, MF_FINE_CELL, MF_FIX_BINS, MF_FIX_OUTSIDE_NS, MF_GOAL_RADIUS, MF_GPS_SIGMA, MF_HEADER,
-    MF_INV_CELL, MF_INV_CORRELATION_TIME, MF_INV_FINE, MF_INV_SPEED, MF_LEARN, MF_NO_REPEAT_FIX, MF_R_FAIL, MF_R_GOAL,
+    MF_INV_CELL, MF_INV_CORRELATION_TIME, MF_INV_FINE, MF_INV_SPEED, MF_LEARN, MF_MIX, MF_MIX_AXIS_C, MF_MIX_AXIS_R,
+    MF_MIX_COV_EE, MF_MIX_COV_EN, MF_MIX_COV_NN, MF_MIX_N, MF_MIX_VARIANCE, MF_NO_REPEAT_FIX, MF_R_FAIL, MF_R_GOAL,
     MF_R_LOC, MF_R_MOVE, MF_RANDOM_WALK, MF_RATE_VARIANCE_SCALE, MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW,
-    MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_SPEED, MF_SURFACE_DRIFT_SIGMA, MF_SURFACE_TIME, NO_SURFACE_BASE,
-    SCALED_STATE_DIM, STATE_DIM,
+    MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, MF_SPEED, MF_SURFACE_DRIFT_SIGMA, MF_SURFACE_TIME, MF_WEIGH_FIX,
+    NO_SURFACE_BASE, SCALED_STATE_DIM, STATE_DIM,
 )
 from w2l_mission.problems.auv.metric.model import MetricModel
 from w2l_mission.problems.auv.metric.navigator import NAVIGATED_STATE_DIM
@@ -121,9 +122,12 @@ def _current(nav: NavigationParams, shape, current, speed: float, source: str) -
     """(2, H, W) east and north m/s, refused where it reaches the vehicle's speed through the water."""
     if current is None:
         current = np.empty((2, *shape))
-        current[0], current[1] = nav.current_east_m_s, nav.current_north_m_s
+        current[0], current[1] = mixture_mean(nav)
     current = np.asarray(current, np.float64)
     fastest = float(np.max(np.hypot(current[0], current[1]))) + 2.0 * nav.current_sigma_m_s
+    if nav.current_mixture:
+        fastest = (max(math.hypot(east, north) for east, north, _weight in nav.current_mixture)
+                   + 2.0 * nav.current_sigma_m_s)
     if nav.velocity_reference == "water" and fastest >= speed:
         raise input_error(source, "current", f"the current reaches {fastest:.2f} m/s (forecast plus twice its "
                           f"uncertainty), at or above the vehicle's speed of {speed:g} m/s: it cannot make way. "
@@ -203,8 +207,41 @@ def _scalars(nav: NavigationParams, vehicle, planner: PlannerParams, collision: 
     scalars[MF_SCALE_LOW], scalars[MF_SCALE_HIGH], scalars[MF_SCALED] = low, high, float(_scaled(nav))
     # the root mean square of a uniform scale: what a navigator that does not know the run's scale expects
     scalars[MF_RATE_VARIANCE_SCALE] = math.sqrt((low * low + low * high + high * high) / 3.0)
-    scalars[MF_FIX_BINS] = float(FIX_BINS) if _scaled(nav) else 0.0
+    teaches = _scaled(nav) or bool(nav.current_mixture)
+    scalars[MF_FIX_BINS] = float(FIX_BINS) if teaches else 0.0
+    scalars[MF_WEIGH_FIX] = float(teaches)
+    _mixture_scalars(nav, scalars)
     return scalars
+
+
+def _mixture_scalars(nav: NavigationParams, scalars: np.ndarray) -> None:
+    """A current forecast that may be wrong in kind (`kernels.MAX_MIXTURE`): each component's offset from the
+    mixture's mean, the cumulative weights, the covariance and its principal axis in the model's frame."""
+    if not nav.current_mixture:
+        return
+    components = np.array(nav.current_mixture, np.float64)   # east, north, weight
+    weights = components[:, 2] / components[:, 2].sum()
+    offsets = components[:, :2] - weights @ components[:, :2]
+    covariance = (offsets * weights[:, None]).T @ offsets
+    scalars[MF_MIX_N] = len(components)
+    scalars[MF_MIX_COV_EE], scalars[MF_MIX_COV_EN], scalars[MF_MIX_COV_NN] = (covariance[0, 0], covariance[0, 1],
+                                                                             covariance[1, 1])
+    scalars[MF_MIX_VARIANCE] = 0.5 * np.trace(covariance)
+    _values, vectors = np.linalg.eigh(covariance)
+    east, north = vectors[:, -1]
+    scalars[MF_MIX_AXIS_R], scalars[MF_MIX_AXIS_C] = -north, east   # (east, north) -> (row, col)
+    for k, (offset, cumulative) in enumerate(zip(offsets, np.cumsum(weights))):
+        scalars[MF_MIX + 3 * k: MF_MIX + 3 * k + 3] = offset[0], offset[1], cumulative
+
+
+def mixture_mean(nav: NavigationParams) -> tuple[float, float]:
+    """The constant forecast: the mixture's mean where the forecast may be wrong in kind, else as given."""
+    if not nav.current_mixture:
+        return nav.current_east_m_s, nav.current_north_m_s
+    components = np.array(nav.current_mixture, np.float64)
+    weights = components[:, 2] / components[:, 2].sum()
+    east, north = weights @ components[:, :2]
+    return float(east), float(north)
 
 
 def _scaled(nav: NavigationParams) -> bool:
@@ -214,7 +251,8 @@ def _scaled(nav: NavigationParams) -> bool:
 
 
 def _state_dim(nav: NavigationParams) -> int:
-    return NAVIGATED_STATE_DIM if nav.learn_from_fixes else SCALED_STATE_DIM if _scaled(nav) else STATE_DIM
+    teaches = _scaled(nav) or bool(nav.current_mixture)
+    return NAVIGATED_STATE_DIM if nav.learn_from_fixes else SCALED_STATE_DIM if teaches else STATE_DIM
 
 
 register(NAME, build)

@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit
 
 from w2l_mission.geo.grid import LAND, NO_SURFACE
+from w2l_mission.params import MAX_CURRENT_COMPONENTS
 from w2l_mission.problems.auv.layout import (
     ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, CAUSE_TRAFFIC, DC, DR, FAILED, FIXED, GOAL,
     LOCALIZE, MOVE, STATUS, TC, TR,
@@ -93,8 +94,14 @@ MI_HEADER = 11
  MF_SPEED, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_SURFACE_TIME, MF_SURFACE_DRIFT_SIGMA,
  MF_GOAL_RADIUS, MF_FINE_CELL, MF_CELL, MF_CURRENT_VARIES, MF_CURRENT_E, MF_CURRENT_N, MF_INV_FINE,
  MF_INV_CELL, MF_INV_SPEED, MF_NO_REPEAT_FIX, MF_LEARN, MF_INV_CORRELATION_TIME, MF_RATES_PERSIST,
- MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE, MF_FIX_BINS) = range(32)
-MF_HEADER = 32
+ MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE, MF_FIX_BINS, MF_WEIGH_FIX, MF_MIX_N,
+ MF_MIX_AXIS_R, MF_MIX_AXIS_C, MF_MIX_VARIANCE, MF_MIX_COV_EE, MF_MIX_COV_EN, MF_MIX_COV_NN, MF_MIX) = range(41)
+# A current forecast that may be wrong in kind: at most MAX_MIXTURE components from MF_MIX on, each its offset
+# from the mixture's mean (east, north, m/s; the mean is the constant forecast) and its cumulative weight. The
+# mixture's covariance (MF_MIX_COV_*), its mean variance per axis, and its principal axis in the model's frame
+# (row, col), along which a fix tells one kind from another.
+MAX_MIXTURE = MAX_CURRENT_COMPONENTS
+MF_HEADER = MF_MIX + 3 * MAX_MIXTURE
 # the collision raster's codes: clearance >= 0 (water), LAND_CODE, NO_SURFACE_BASE - clearance (no-surface)
 LAND_CODE = -1.0
 NO_SURFACE_BASE = -2.0
@@ -312,7 +319,7 @@ def move(state, z_along, z_cross, z_current_e, z_current_n, mi, mf):
     state[DR], state[DC] = s_r, s_c
     state[TARGET] = target + 1
     state[FIXED] = 0.0
-    if mf[MF_SCALED] > 0.0:
+    if mf[MF_WEIGH_FIX] > 0.0:
         state[SINCE_FIX] += length
     reward = mf[MF_R_MOVE]
     learning = mf[MF_LEARN] > 0.0
@@ -408,22 +415,42 @@ def _navigator_fix(state, gps_r, gps_c, mi, mf):
 
 
 @njit(cache=True, nogil=True)
-def offset_normalized(state, gps_r, gps_c, mi, mf):
-    """A vehicle that does not learn: the squared offset between the GPS and where it believed it was (less the
-    forecast's drift since the fix, which it does not steer against), over the offset's predicted variance per
-    axis at the range's mean square scale: the current's error acting over the time since the fix and on the
-    surface, the rates over the distance, the random walk, the wind and the GPS."""
-    distance = state[SINCE_FIX]
-    t_surface = mf[MF_SURFACE_TIME]
-    t_current = distance * mf[MF_INV_SPEED] * mf[MF_CURRENT_DRIFTS_DR] + t_surface
+def fix_offset(state, gps_r, gps_c, mi, mf):
+    """Before the fix's update: the offset between the GPS and where the vehicle believed it would read it,
+    and the time the current has acted since the last fix (legs and surface). A vehicle that does not learn
+    believed itself where it dead-reckoned, so the forecast's drift since the fix (which it does not steer
+    against) is taken off; a learning one steers against the forecast and its estimate, which then act only
+    on the surface."""
+    t_current = state[SINCE_FIX] * mf[MF_INV_SPEED] * mf[MF_CURRENT_DRIFTS_DR] + mf[MF_SURFACE_TIME]
     east, north = forecast_current(mi, mf, state[DR], state[DC])
-    y_r = gps_r - state[DR] + north * t_current
-    y_c = gps_c - state[DC] - east * t_current
+    t_forecast = t_current
+    if mf[MF_LEARN] > 0.0:
+        t_forecast = mf[MF_SURFACE_TIME]
+        east += state[EST_E]
+        north += state[EST_N]
+    return gps_r - state[DR] + north * t_forecast, gps_c - state[DC] - east * t_forecast, t_current
+
+
+@njit(cache=True, nogil=True)
+def offset_normalized(y_r, y_c, t_current, distance, mf):
+    """A vehicle that does not learn: the offset's square (`fix_offset`) over its predicted variance per axis at
+    the range's mean square scale: the current's error (and the mixture's spread) acting over `t_current`, the
+    rates over the `distance` since the fix, the random walk, the wind and the GPS."""
     rates = 0.5 * (mf[MF_SIGMA_ALONG] ** 2 + mf[MF_SIGMA_CROSS] ** 2) * mf[MF_RATE_VARIANCE_SCALE] ** 2
-    variance = ((mf[MF_CURRENT_SIGMA] * t_current) ** 2 + rates * distance * distance
-                + mf[MF_RANDOM_WALK] ** 2 * distance + (mf[MF_SURFACE_DRIFT_SIGMA] * t_surface) ** 2
-                + mf[MF_GPS_SIGMA] ** 2)
+    variance = ((mf[MF_CURRENT_SIGMA] ** 2 + mf[MF_MIX_VARIANCE]) * t_current * t_current
+                + rates * distance * distance + mf[MF_RANDOM_WALK] ** 2 * distance
+                + (mf[MF_SURFACE_DRIFT_SIGMA] * mf[MF_SURFACE_TIME]) ** 2 + mf[MF_GPS_SIGMA] ** 2)
     return (y_r * y_r + y_c * y_c) / variance
+
+
+@njit(cache=True, nogil=True)
+def mixture_offset(mf, u):
+    """(east, north) m/s: the offset from the mixture's mean of the component a uniform `u` picks by weight."""
+    n = np.int64(mf[MF_MIX_N])
+    for k in range(n):
+        if u < mf[MF_MIX + 3 * k + 2] or k == n - 1:
+            return mf[MF_MIX + 3 * k], mf[MF_MIX + 3 * k + 1]
+    return 0.0, 0.0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -446,15 +473,20 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     gps_r = hit_r + mf[MF_GPS_SIGMA] * z_gps_r
     gps_c = hit_c + mf[MF_GPS_SIGMA] * z_gps_c
     observation = np.int64(0)
+    y_r = y_c = t_current = 0.0
+    if mf[MF_FIX_BINS] > 0.0:
+        y_r, y_c, t_current = fix_offset(state, gps_r, gps_c, mi, mf)
     if mf[MF_LEARN] > 0.0:
         state[DR], state[DC], normalized = _navigator_fix(state, gps_r, gps_c, mi, mf)
     else:
-        normalized = offset_normalized(state, gps_r, gps_c, mi, mf) if mf[MF_FIX_BINS] > 0.0 else 0.0
+        normalized = offset_normalized(y_r, y_c, t_current, state[SINCE_FIX], mf) if mf[MF_FIX_BINS] > 0.0 else 0.0
         state[DR], state[DC] = gps_r, gps_c
-    if mf[MF_SCALED] > 0.0:
+    if mf[MF_WEIGH_FIX] > 0.0:
         state[GPS_R], state[GPS_C], state[SINCE_FIX] = gps_r, gps_c, 0.0
     if mf[MF_FIX_BINS] > 0.0:
         observation = fix_bin(normalized, mf[MF_FIX_BINS])
+        if mf[MF_MIX_N] > 0.0 and y_r * mf[MF_MIX_AXIS_R] + y_c * mf[MF_MIX_AXIS_C] >= 0.0:
+            observation += np.int64(mf[MF_FIX_BINS])   # which side of the mixture's mean the offset fell on
     if mf[MF_RATES_PERSIST] == 0.0:
         if mf[MF_SCALED] > 0.0:
             scale = state[ERROR_SCALE]
@@ -564,7 +596,8 @@ def _tie_caches() -> None:
     depends_on((grid_module, layout_module, navigator_module, ziggurat_module),
                hazard_code, code_class, code_clearance, hazard_class, surface_class, surfacing_risk, traffic_draw,
                uniform_of_normal, track_hazard, _trace, forecast_current, station, move_available,
-               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, offset_normalized, fix_bin,
+               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, fix_offset,
+               offset_normalized, mixture_offset, fix_bin,
                localize, transition,
                sampled_transition)
 

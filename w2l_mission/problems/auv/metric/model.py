@@ -12,9 +12,9 @@ import w2l_mission.problems.auv.metric.belief as metric_belief
 from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, FIXED, HORIZON_ACTIONS, N_ACTIONS, STATUS, TC, TR
 from w2l_mission.problems.auv.metric.kernels import (
     CUR_E, CUR_N, ERROR_SCALE, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_INV_CORRELATION_TIME, MF_INV_SPEED,
-    MF_LEARN, MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS, N_DRAWS,
-    RATE_ALONG, RATE_CROSS, SAFE, STATE_DIM, TARGET, fix_noise, metric_legal, metric_progress, metric_rollout,
-    metric_sim_step, metric_step, move_available, transition,
+    MF_LEARN, MF_MIX_N, MF_RATES_PERSIST, MF_SCALE_HIGH, MF_SCALE_LOW, MF_SCALED, MF_SIGMA_ALONG, MF_SIGMA_CROSS,
+    N_DRAWS, RATE_ALONG, RATE_CROSS, SAFE, STATE_DIM, TARGET, fix_noise, metric_legal, metric_progress,
+    metric_rollout, metric_sim_step, metric_step, mixture_offset, move_available, transition,
 )
 from w2l_mission.problems.auv.metric.navigator import (
     EST_ALONG, EST_CROSS, EST_E, EST_N, covariance_of, navigator_fix, navigator_leg, navigator_slots, psd_factor,
@@ -183,6 +183,12 @@ class MetricModel:
         out[:, RATE_CROSS] = mf[MF_SIGMA_CROSS] * scale * z[:, 1]
         out[:, CUR_E] = mf[MF_CURRENT_SIGMA] * z[:, 2]
         out[:, CUR_N] = mf[MF_CURRENT_SIGMA] * z[:, 3]
+        if mf[MF_MIX_N] > 0.0:
+            # after the scale's draws, for the same reason: each run's kind of current, by weight
+            for row, u in zip(out, rng.random(int(n))):
+                east, north = mixture_offset(mf, float(u))
+                row[CUR_E] += east
+                row[CUR_N] += north
         return out
 
     def draws(self, rng) -> np.ndarray:

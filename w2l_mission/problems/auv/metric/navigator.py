@@ -160,11 +160,11 @@ def predict_covariance(state, chord_r, chord_c, surface_seconds, wind_m, walk_m_
 def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     """The Kalman update of a fix at `gps`: `dr` the dead-reckoned position where the vehicle surfaced, `drift`
     the surface drift the navigator predicts (forecast and estimated current over the surface time), `noise` the
-    fix's `FixNoise`. Updates
-    the estimates and the covariance in `state`, restarts the accumulators at the corrected position, and
-    returns it (row, col), the vehicle's new dead-reckoned position, with the innovation's normalized square
-    y^T S^-1 y (chi-square with 2 degrees of freedom where the filter's model is the truth). Rates that do not persist are drawn anew
-    at a fix, so the filter forgets them: estimate 0, covariance the prior's, uncorrelated."""
+    fix's `FixNoise`. Updates the estimates and the covariance in `state`, restarts the accumulators at the
+    corrected position, and returns it (row, col), the vehicle's new dead-reckoned position, with the
+    innovation's normalized square y^T S^-1 y (chi-square with 2 degrees of freedom where the filter's model is
+    the truth). Rates that do not persist are drawn anew at a fix, so the filter forgets them: estimate 0,
+    covariance the prior's, uncorrelated."""
     n = N_ERRORS
     predict_covariance(state, dr_r - state[FIX_R], dr_c - state[FIX_C], noise.surface_s, noise.wind_m,
                        noise.walk_m_per_sqrt_m)
