@@ -177,27 +177,34 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     det = s00 * s11 - s01 * s01
     i00, i01, i11 = s11 / det, -s01 / det, s00 / det
     normalized = y_r * y_r * i00 + 2.0 * y_r * y_c * i01 + y_c * y_c * i11
-    # the position rows of P (P H^T, by symmetry), before the update overwrites them
-    rows = np.empty((2, n))
-    for j in range(n):
-        rows[0, j] = state[COV + n * P_ROW + j]
-        rows[1, j] = state[COV + n * P_COL + j]
-    # K = P H^T S^-1 (row i: its gain on y_r, y_c); P -= K H P, symmetric as H P = the position rows
-    estimate = np.empty(n)
-    for i in range(n):
-        k0 = rows[0, i] * i00 + rows[1, i] * i01
-        k1 = rows[0, i] * i01 + rows[1, i] * i11
-        estimate[i] = k0 * y_r + k1 * y_c
+    # K = P H^T S^-1 (row i: its gain on y_r, y_c, from P's position rows by symmetry); P -= K H P. The rows of
+    # the current and the rates first, while the position rows they read are still the prediction's, then the
+    # position rows column by column: no matrix allocated (a fix is in the search's inner loop).
+    for i in range(2, n):
+        k0 = state[COV + n * P_ROW + i] * i00 + state[COV + n * P_COL + i] * i01
+        k1 = state[COV + n * P_ROW + i] * i01 + state[COV + n * P_COL + i] * i11
+        estimate = k0 * y_r + k1 * y_c
+        if i == DE_E:
+            state[EST_E] += estimate
+        elif i == DE_N:
+            state[EST_N] += estimate
+        elif i == DR_ALONG and noise.rates_persist:
+            state[EST_ALONG] += estimate
+        elif i == DR_CROSS and noise.rates_persist:
+            state[EST_CROSS] += estimate
         for j in range(n):
-            state[COV + n * i + j] -= k0 * rows[0, j] + k1 * rows[1, j]
-    new_r = fix_r + estimate[P_ROW]
-    new_c = fix_c + estimate[P_COL]
-    state[EST_E] += estimate[DE_E]
-    state[EST_N] += estimate[DE_N]
-    if noise.rates_persist:
-        state[EST_ALONG] += estimate[DR_ALONG]
-        state[EST_CROSS] += estimate[DR_CROSS]
-    else:
+            state[COV + n * i + j] -= k0 * state[COV + n * P_ROW + j] + k1 * state[COV + n * P_COL + j]
+    p00, p01 = state[COV + n * P_ROW + P_ROW], state[COV + n * P_ROW + P_COL]
+    p10, p11 = state[COV + n * P_COL + P_ROW], state[COV + n * P_COL + P_COL]
+    k00, k10 = p00 * i00 + p10 * i01, p00 * i01 + p10 * i11
+    k01, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
+    for j in range(n):
+        a, b = state[COV + n * P_ROW + j], state[COV + n * P_COL + j]
+        state[COV + n * P_ROW + j] -= k00 * a + k10 * b
+        state[COV + n * P_COL + j] -= k01 * a + k11 * b
+    new_r = fix_r + (k00 * y_r + k10 * y_c)
+    new_c = fix_c + (k01 * y_r + k11 * y_c)
+    if not noise.rates_persist:
         state[EST_ALONG] = state[EST_CROSS] = 0.0
         for k in range(n):
             for r in (DR_ALONG, DR_CROSS):
