@@ -2,7 +2,7 @@
 
     python benchmarks/bench_online.py [--runs 300] [--seed 2026] [--missions stt stt-chart stt-west]
                                       [--set r_fail=0.0 depth=16 ...]
-                                      [--nav learn_from_fixes=1 along_track_pct=1 error_scale_range=1,4 ...]
+                                      [--nav error_scale_range=1,4 current_mixture=0.1:0:0.5,-0.1:0:0.5 ...]
 
 Per mission: the optimal fixed schedule for the budget (`w2l plan --planner optimal`: the DP's schedule refined
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
@@ -30,13 +30,17 @@ from w2l_mission.params import check_planner_params
 
 
 def navigation_overrides(items) -> dict:
-    """`[vehicle.navigation]` fields as FIELD=VALUE (a range as low,high), typed as NavigationParams has them."""
+    """`[vehicle.navigation]` fields as FIELD=VALUE (a range as low,high; a mixture as east:north:weight,...),
+    typed as NavigationParams has them."""
     types = {f.name: type(f.default) for f in fields(NavigationParams)}
     out = {}
     for item in items:
         key, _, value = item.partition("=")
         kind = types[key]
-        out[key] = tuple(float(v) for v in value.split(",")) if kind is tuple else kind(value)
+        if key == "current_mixture":   # east:north:weight,east:north:weight
+            out[key] = tuple(tuple(float(v) for v in part.split(":")) for part in value.split(","))
+        else:
+            out[key] = tuple(float(v) for v in value.split(",")) if kind is tuple else kind(value)
     return out
 
 
