@@ -44,7 +44,8 @@ fix the error is reset, or a linear-Gaussian navigator's risk ahead depends on w
 what they showed), and branching on its exact position would spread the simulations over hundreds of children
 that none visits twice. Where the % errors' scale is known only as a range, a fix tells large from small: the
 observation is then the bin of the innovation's normalized square among FIX_BINS (`fix_bin`;
-docs/DESIGN.md, "What a fix shows, and the fixed schedule").
+docs/DESIGN.md, "What a fix shows, and the fixed schedule"); where the current may be of more than one kind (a
+mixture), with which side of the mixture's mean the offset fell on besides.
 """
 
 from __future__ import annotations
