@@ -42,13 +42,13 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-# State slots after the metric model's own (0-12): the navigator's estimates, its accumulators since the last
+# State slots after the metric model's own (0-15): the navigator's estimates, its accumulators since the last
 # fix, and its covariance (6 x 6, row-major, of x at the last fix).
-EST_E, EST_N, EST_ALONG, EST_CROSS = 13, 14, 15, 16
-ACC_TIME, ACC_DECAY, ACC_VAR, ACC_COV, ACC_INNOVATION, ACC_LENGTH, FIX_R, FIX_C = 17, 18, 19, 20, 21, 22, 23, 24
-COV = 25
+EST_E, EST_N, EST_ALONG, EST_CROSS = 16, 17, 18, 19
+ACC_TIME, ACC_DECAY, ACC_VAR, ACC_COV, ACC_INNOVATION, ACC_LENGTH, FIX_R, FIX_C = 20, 21, 22, 23, 24, 25, 26, 27
+COV = 28
 N_ERRORS = 6
-NAVIGATED_STATE_DIM = COV + N_ERRORS * N_ERRORS   # 61
+NAVIGATED_STATE_DIM = COV + N_ERRORS * N_ERRORS   # 64
 P_ROW, P_COL, DE_E, DE_N, DR_ALONG, DR_CROSS = range(N_ERRORS)
 
 # What a fix's update needs beyond the fix itself, one record (a numba named tuple): `surface_s` the time on the
@@ -160,10 +160,11 @@ def predict_covariance(state, chord_r, chord_c, surface_seconds, wind_m, walk_m_
 def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     """The Kalman update of a fix at `gps`: `dr` the dead-reckoned position where the vehicle surfaced, `drift`
     the surface drift the navigator predicts (forecast and estimated current over the surface time), `noise` the
-    fix's `FixNoise`. Updates
-    the estimates and the covariance in `state`, restarts the accumulators at the corrected position, and
-    returns it (row, col): the vehicle's new dead-reckoned position. Rates that do not persist are drawn anew
-    at a fix, so the filter forgets them: estimate 0, covariance the prior's, uncorrelated."""
+    fix's `FixNoise`. Updates the estimates and the covariance in `state`, restarts the accumulators at the
+    corrected position, and returns it (row, col), the vehicle's new dead-reckoned position, with the
+    innovation's normalized square y^T S^-1 y (chi-square with 2 degrees of freedom where the filter's model is
+    the truth). Rates that do not persist are drawn anew at a fix, so the filter forgets them: estimate 0,
+    covariance the prior's, uncorrelated."""
     n = N_ERRORS
     predict_covariance(state, dr_r - state[FIX_R], dr_c - state[FIX_C], noise.surface_s, noise.wind_m,
                        noise.walk_m_per_sqrt_m)
@@ -175,27 +176,35 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     s11 = state[COV + n * P_COL + P_COL] + g
     det = s00 * s11 - s01 * s01
     i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    # the position rows of P (P H^T, by symmetry), before the update overwrites them
-    rows = np.empty((2, n))
-    for j in range(n):
-        rows[0, j] = state[COV + n * P_ROW + j]
-        rows[1, j] = state[COV + n * P_COL + j]
-    # K = P H^T S^-1 (row i: its gain on y_r, y_c); P -= K H P, symmetric as H P = the position rows
-    estimate = np.empty(n)
-    for i in range(n):
-        k0 = rows[0, i] * i00 + rows[1, i] * i01
-        k1 = rows[0, i] * i01 + rows[1, i] * i11
-        estimate[i] = k0 * y_r + k1 * y_c
+    normalized = y_r * y_r * i00 + 2.0 * y_r * y_c * i01 + y_c * y_c * i11
+    # K = P H^T S^-1 (row i: its gain on y_r, y_c, from P's position rows by symmetry); P -= K H P. The rows of
+    # the current and the rates first, while the position rows they read are still the prediction's, then the
+    # position rows column by column: no matrix allocated (a fix is in the search's inner loop).
+    for i in range(2, n):
+        k0 = state[COV + n * P_ROW + i] * i00 + state[COV + n * P_COL + i] * i01
+        k1 = state[COV + n * P_ROW + i] * i01 + state[COV + n * P_COL + i] * i11
+        estimate = k0 * y_r + k1 * y_c
+        if i == DE_E:
+            state[EST_E] += estimate
+        elif i == DE_N:
+            state[EST_N] += estimate
+        elif i == DR_ALONG and noise.rates_persist:
+            state[EST_ALONG] += estimate
+        elif i == DR_CROSS and noise.rates_persist:
+            state[EST_CROSS] += estimate
         for j in range(n):
-            state[COV + n * i + j] -= k0 * rows[0, j] + k1 * rows[1, j]
-    new_r = fix_r + estimate[P_ROW]
-    new_c = fix_c + estimate[P_COL]
-    state[EST_E] += estimate[DE_E]
-    state[EST_N] += estimate[DE_N]
-    if noise.rates_persist:
-        state[EST_ALONG] += estimate[DR_ALONG]
-        state[EST_CROSS] += estimate[DR_CROSS]
-    else:
+            state[COV + n * i + j] -= k0 * state[COV + n * P_ROW + j] + k1 * state[COV + n * P_COL + j]
+    p00, p01 = state[COV + n * P_ROW + P_ROW], state[COV + n * P_ROW + P_COL]
+    p10, p11 = state[COV + n * P_COL + P_ROW], state[COV + n * P_COL + P_COL]
+    k00, k10 = p00 * i00 + p10 * i01, p00 * i01 + p10 * i11
+    k01, k11 = p01 * i00 + p11 * i01, p01 * i01 + p11 * i11
+    for j in range(n):
+        a, b = state[COV + n * P_ROW + j], state[COV + n * P_COL + j]
+        state[COV + n * P_ROW + j] -= k00 * a + k10 * b
+        state[COV + n * P_COL + j] -= k01 * a + k11 * b
+    new_r = fix_r + (k00 * y_r + k10 * y_c)
+    new_c = fix_c + (k01 * y_r + k11 * y_c)
+    if not noise.rates_persist:
         state[EST_ALONG] = state[EST_CROSS] = 0.0
         for k in range(n):
             for r in (DR_ALONG, DR_CROSS):
@@ -204,7 +213,7 @@ def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
         state[COV + n * DR_ALONG + DR_ALONG] = noise.sigma_along * noise.sigma_along
         state[COV + n * DR_CROSS + DR_CROSS] = noise.sigma_cross * noise.sigma_cross
     _restart_accumulators(state, new_r, new_c)
-    return new_r, new_c
+    return new_r, new_c, normalized
 
 
 @njit(cache=True, nogil=True)
