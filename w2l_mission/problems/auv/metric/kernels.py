@@ -12,7 +12,8 @@ State (float64[12]): true row_m, col_m | dead-reckoned row_m, col_m | status | f
 station the vehicle heads for) | along-track and cross-track error rates (metres of error per metre
 travelled, drawn at every fix) | the current's error east and north (m/s, drawn once per run) | a safe radius.
 After these, where the mission has them: the run's factor on the % errors where they are known only as a
-range (12), and a learning navigator's estimates, accumulators and covariance (`navigator.py`, 13-60). The
+range (12), the last GPS reading and the distance since the last fix (13-15), and a learning navigator's
+estimates, accumulators and covariance (`navigator.py`, 16-63). The
 particle filter is `belief.py`, the run's operations `model.py` (`MetricModel`), the route's stations
 `route.py`, the packing of the arrays `builder.py`.
 
@@ -38,9 +39,13 @@ the last fix). Without learning the current's error is not learnt from fixes; wi
 navigator's Kalman filter updates its estimates from the fix, the dead-reckoned position is its corrected
 one, and the vehicle steers with the estimates from then on (docs/DESIGN.md, "`metric`").
 
-A fix's observation in the tree is a single symbol: after a fix the error is reset, so what follows depends
-on the fix's exact position only through a few metres of offset from the route, while branching on it would
-spread the simulations over hundreds of children that none visits twice.
+A fix's observation in the tree is a single symbol where what it shows cannot change what follows (after a
+fix the error is reset, or a linear-Gaussian navigator's risk ahead depends on when the fixes were, not on
+what they showed), and branching on its exact position would spread the simulations over hundreds of children
+that none visits twice. Where the % errors' scale is known only as a range, a fix tells large from small: the
+observation is then the bin of the innovation's normalized square among FIX_BINS (`fix_bin`;
+docs/DESIGN.md, "What a fix shows, and the fixed schedule"); where the current may be of more than one kind (a
+mixture), with which side of the mixture's mean the offset fell on besides.
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ import numpy as np
 from numba import njit
 
 from w2l_mission.geo.grid import LAND, NO_SURFACE
+from w2l_mission.params import MAX_CURRENT_COMPONENTS
 from w2l_mission.problems.auv.layout import (
     ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, CAUSE_TRAFFIC, DC, DR, FAILED, FIXED, GOAL,
     LOCALIZE, MOVE, STATUS, TC, TR,
@@ -63,10 +69,15 @@ from w2l_mission.ziggurat import standard_normal
 
 TARGET, RATE_ALONG, RATE_CROSS, CUR_E, CUR_N, SAFE = 6, 7, 8, 9, 10, 11
 STATE_DIM = 12
-# after these, where the model has them: the run's error scale (an error known only as a range), then a
-# learning navigator's slots (`navigator.py`, from EST_E)
-ERROR_SCALE = 12
-SCALED_STATE_DIM = 13
+# after these, where the model has them: the run's error scale (an error known only as a range), the last
+# fix's GPS reading and the distance flown since the last fix (what the belief weighs a fix by and what the
+# tree observes of it), then a learning navigator's slots (`navigator.py`, from EST_E)
+ERROR_SCALE, GPS_R, GPS_C, SINCE_FIX = 12, 13, 14, 15
+SCALED_STATE_DIM = 16
+# A fix that can teach (the scale known as a range) is observed by the tree as one of FIX_BINS symbols: the
+# innovation's normalized square binned at its chi-square(2) quantiles (docs/DESIGN.md, "What a fix shows, and
+# the fixed schedule")
+FIX_BINS = 3
 N_DRAWS = 8  # per step: random walk along, across; GPS row, col; error rates along, across; surface drift row, col
 CEP50_PER_SIGMA = math.sqrt(2.0 * math.log(2.0))   # circular error probable of a 2-D N(0, s^2 I) is 1.1774 s
 
@@ -84,8 +95,14 @@ MI_HEADER = 11
  MF_SPEED, MF_CURRENT_DRIFTS_DR, MF_CURRENT_SIGMA, MF_GPS_SIGMA, MF_SURFACE_TIME, MF_SURFACE_DRIFT_SIGMA,
  MF_GOAL_RADIUS, MF_FINE_CELL, MF_CELL, MF_CURRENT_VARIES, MF_CURRENT_E, MF_CURRENT_N, MF_INV_FINE,
  MF_INV_CELL, MF_INV_SPEED, MF_NO_REPEAT_FIX, MF_LEARN, MF_INV_CORRELATION_TIME, MF_RATES_PERSIST,
- MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE) = range(31)
-MF_HEADER = 31
+ MF_SCALE_LOW, MF_SCALE_HIGH, MF_SCALED, MF_RATE_VARIANCE_SCALE, MF_FIX_BINS, MF_WEIGH_FIX, MF_MIX_N,
+ MF_MIX_AXIS_R, MF_MIX_AXIS_C, MF_MIX_VARIANCE, MF_MIX_COV_EE, MF_MIX_COV_EN, MF_MIX_COV_NN, MF_MIX) = range(41)
+# A current forecast that may be wrong in kind: at most MAX_MIXTURE components from MF_MIX on, each its offset
+# from the mixture's mean (east, north, m/s; the mean is the constant forecast) and its cumulative weight. The
+# mixture's covariance (MF_MIX_COV_*), its mean variance per axis, and its principal axis in the model's frame
+# (row, col), along which a fix tells one kind from another.
+MAX_MIXTURE = MAX_CURRENT_COMPONENTS
+MF_HEADER = MF_MIX + 3 * MAX_MIXTURE
 # the collision raster's codes: clearance >= 0 (water), LAND_CODE, NO_SURFACE_BASE - clearance (no-surface)
 LAND_CODE = -1.0
 NO_SURFACE_BASE = -2.0
@@ -303,6 +320,8 @@ def move(state, z_along, z_cross, z_current_e, z_current_n, mi, mf):
     state[DR], state[DC] = s_r, s_c
     state[TARGET] = target + 1
     state[FIXED] = 0.0
+    if mf[MF_WEIGH_FIX] > 0.0:
+        state[SINCE_FIX] += length
     reward = mf[MF_R_MOVE]
     learning = mf[MF_LEARN] > 0.0
     if length > 0.0:
@@ -397,9 +416,56 @@ def _navigator_fix(state, gps_r, gps_c, mi, mf):
 
 
 @njit(cache=True, nogil=True)
+def fix_offset(state, gps_r, gps_c, mi, mf):
+    """Before the fix's update: the offset between the GPS and where the vehicle believed it would read it,
+    and the time the current has acted since the last fix (legs and surface). A vehicle that does not learn
+    believed itself where it dead-reckoned, so the forecast's drift since the fix (which it does not steer
+    against) is taken off; a learning one steers against the forecast and its estimate, which then act only
+    on the surface."""
+    t_current = state[SINCE_FIX] * mf[MF_INV_SPEED] * mf[MF_CURRENT_DRIFTS_DR] + mf[MF_SURFACE_TIME]
+    east, north = forecast_current(mi, mf, state[DR], state[DC])
+    t_forecast = t_current
+    if mf[MF_LEARN] > 0.0:
+        t_forecast = mf[MF_SURFACE_TIME]
+        east += state[EST_E]
+        north += state[EST_N]
+    return gps_r - state[DR] + north * t_forecast, gps_c - state[DC] - east * t_forecast, t_current
+
+
+@njit(cache=True, nogil=True)
+def offset_normalized(y_r, y_c, t_current, distance, mf):
+    """A vehicle that does not learn: the offset's square (`fix_offset`) over its predicted variance per axis at
+    the range's mean square scale: the current's error (and the mixture's spread) acting over `t_current`, the
+    rates over the `distance` since the fix, the random walk, the wind and the GPS."""
+    rates = 0.5 * (mf[MF_SIGMA_ALONG] ** 2 + mf[MF_SIGMA_CROSS] ** 2) * mf[MF_RATE_VARIANCE_SCALE] ** 2
+    variance = ((mf[MF_CURRENT_SIGMA] ** 2 + mf[MF_MIX_VARIANCE]) * t_current * t_current
+                + rates * distance * distance + mf[MF_RANDOM_WALK] ** 2 * distance
+                + (mf[MF_SURFACE_DRIFT_SIGMA] * mf[MF_SURFACE_TIME]) ** 2 + mf[MF_GPS_SIGMA] ** 2)
+    return (y_r * y_r + y_c * y_c) / variance
+
+
+@njit(cache=True, nogil=True)
+def mixture_offset(mf, u):
+    """(east, north) m/s: the offset from the mixture's mean of the component a uniform `u` picks by weight."""
+    n = np.int64(mf[MF_MIX_N])
+    for k in range(n):
+        if u < mf[MF_MIX + 3 * k + 2] or k == n - 1:
+            return mf[MF_MIX + 3 * k], mf[MF_MIX + 3 * k + 1]
+    return 0.0, 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def fix_bin(normalized, bins):
+    """The bin of a normalized squared innovation among `bins` equally likely under chi-square(2): its CDF
+    1 - exp(-x / 2), times `bins`."""
+    return np.int64(min(bins - 1.0, bins * (1.0 - math.exp(-0.5 * normalized))))
+
+
+@njit(cache=True, nogil=True)
 def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_drift_c, mi, mf):
     """The localize of the module docstring, each error drawn by its N(0, 1) argument; `u` ~ U[0, 1) decides
-    the surfacing's risk (`surfacing`)."""
+    the surfacing's risk (`surfacing`). The observation is 0, or where a fix can teach (`MF_FIX_BINS`) the bin of
+    what it showed (`fix_bin`)."""
     reward = mf[MF_R_LOC]
     cause = surfacing(state, u, z_drift_r, z_drift_c, mi, mf)
     if cause != CAUSE_NONE:
@@ -407,10 +473,21 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     hit_r, hit_c = state[TR], state[TC]
     gps_r = hit_r + mf[MF_GPS_SIGMA] * z_gps_r
     gps_c = hit_c + mf[MF_GPS_SIGMA] * z_gps_c
+    observation = np.int64(0)
+    y_r = y_c = t_current = 0.0
+    if mf[MF_FIX_BINS] > 0.0:
+        y_r, y_c, t_current = fix_offset(state, gps_r, gps_c, mi, mf)
     if mf[MF_LEARN] > 0.0:
-        state[DR], state[DC] = _navigator_fix(state, gps_r, gps_c, mi, mf)
+        state[DR], state[DC], normalized = _navigator_fix(state, gps_r, gps_c, mi, mf)
     else:
+        normalized = offset_normalized(y_r, y_c, t_current, state[SINCE_FIX], mf) if mf[MF_FIX_BINS] > 0.0 else 0.0
         state[DR], state[DC] = gps_r, gps_c
+    if mf[MF_WEIGH_FIX] > 0.0:
+        state[GPS_R], state[GPS_C], state[SINCE_FIX] = gps_r, gps_c, 0.0
+    if mf[MF_FIX_BINS] > 0.0:
+        observation = fix_bin(normalized, mf[MF_FIX_BINS])
+        if mf[MF_MIX_N] > 0.0 and y_r * mf[MF_MIX_AXIS_R] + y_c * mf[MF_MIX_AXIS_C] >= 0.0:
+            observation += np.int64(mf[MF_FIX_BINS])   # which side of the mixture's mean the offset fell on
     if mf[MF_RATES_PERSIST] == 0.0:
         if mf[MF_SCALED] > 0.0:
             scale = state[ERROR_SCALE]
@@ -422,7 +499,7 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     state[FIXED] = 1.0
     if np.int64(state[TARGET]) >= mi[MI_M]:
         state[TARGET] = mi[MI_M] - 1   # believed at the goal but not there: head for it from the fix
-    return reward, 0.0, np.int64(0), False, CAUSE_NONE
+    return reward, 0.0, observation, False, CAUSE_NONE
 
 
 @njit(cache=True, nogil=True)
@@ -520,7 +597,9 @@ def _tie_caches() -> None:
     depends_on((grid_module, layout_module, navigator_module, ziggurat_module),
                hazard_code, code_class, code_clearance, hazard_class, surface_class, surfacing_risk, traffic_draw,
                uniform_of_normal, track_hazard, _trace, forecast_current, station, move_available,
-               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, localize, transition,
+               localize_available, _leg_ages, move, surfacing, fix_noise, _navigator_fix, fix_offset,
+               offset_normalized, mixture_offset, fix_bin,
+               localize, transition,
                sampled_transition)
 
 
