@@ -136,6 +136,27 @@ def test_same_seed_same_plan(stt):
     assert a.chosen.risk.to_json() == b.chosen.risk.to_json()
 
 
+def test_the_runs_in_flight_give_the_same_figures_on_one_thread_or_four(stt, monkeypatch):
+    """The belief's prediction and the online runs fly on threads beside the rest of the plan (`start_plan`),
+    the leg passes on threads of their own; every run and pass seeds its own stream, so one thread or four,
+    waited for at once (`make_plan`) or after other work (`finish`), give the same plan bit for bit."""
+    from w2l_mission.plan import pipeline
+
+    params = paper_params("cc-pomcp").with_changes(simulations=100, particles=100)
+    options = dict(seed=2, runs=100, params=params, keep_particles=False, online_runs=3)
+    monkeypatch.setattr(pipeline.os, "cpu_count", lambda: 1)
+    one = make_plan(stt, **options)
+    monkeypatch.setattr(pipeline.os, "cpu_count", lambda: 4)
+    flying = pipeline.start_plan(stt, **options)
+    assert set(flying.pending) == {"predicted", "online"} and flying.predicted is None and flying.online is None
+    assert flying.schedule == one.schedule   # what does not need them is there before they end
+    four = flying.finish()
+    assert not four.pending and four.threads is None and four.finish() is four
+    assert four.predicted == one.predicted and four.online == one.online and four.online.runs == 3
+    assert four.chosen.risk.to_json() == one.chosen.risk.to_json() and four.optimum.curve == one.optimum.curve
+    assert {"prediction_s", "online_s"} <= set(four.timings_s)
+
+
 def test_route_keeps_start_goal_and_surfacings_and_its_legs_stay_off_land(stt):
     from w2l_mission.geo.path import _leg_touches_land
 

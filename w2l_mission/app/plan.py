@@ -69,7 +69,7 @@ def plan_mission(request: PlanRequest, *, note: Callable[[str], None] | None = N
                  progress: Callable[[str | None, int, int], None] | None = None) -> PlanOutcome:
     """Plan `request.mission` and write its files. `note(text)` hears the scenario's notes before the planning;
     `progress(stage, done, total)` hears the planning advance, and `progress(None, 0, 0)` its end."""
-    from w2l_mission.plan.pipeline import make_plan
+    from w2l_mission.plan.pipeline import start_plan
     from w2l_mission.plan.route import mission_plan
     from w2l_mission.scenario import load_scenario, resolve_mission
     from w2l_mission.sim.configs import scenario_params
@@ -91,15 +91,20 @@ def plan_mission(request: PlanRequest, *, note: Callable[[str], None] | None = N
                                       simulations=request.simulations, particles=request.particles)
     max_runs = request.max_runs if request.max_runs is not None else max(DEFAULT_MAX_RUNS, request.runs)
     try:
-        result = make_plan(scenario, planner=request.planner, seed=request.seed, runs=request.runs, params=params,
-                           max_runs=max_runs, keep_particles=request.review != "none" and not optimal,
-                           progress=progress, online_runs=request.online_runs)
+        result = start_plan(scenario, planner=request.planner, seed=request.seed, runs=request.runs, params=params,
+                            max_runs=max_runs, keep_particles=request.review != "none" and not optimal,
+                            progress=progress, online_runs=request.online_runs)
     finally:
         if progress is not None:
             progress(None, 0, 0)
-    plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk, result.auv)
-    has_review = request.review != "none" and result.record is not None
-    written = _write_plan_files(outputs, result, plan, route, has_review, began)
+    # the belief's prediction and the online runs are still flying: the files that do not need them are
+    # written meanwhile (`_write_plan_files`)
+    try:
+        plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk, result.auv)
+        has_review = request.review != "none" and result.record is not None
+        written = _write_plan_files(outputs, result, plan, route, has_review, began)
+    finally:
+        result.abandon()
     return PlanOutcome(result=result, plan=plan, written=written, outdir=outputs.target, has_review=has_review)
 
 
@@ -118,6 +123,7 @@ def _write_plan_files(outputs: OutputSet, result: PlanResult, plan, route, has_r
         if has_review:
             written["review"] = "review.rrd"
             _write_review(folder / "review.rrd", result, outputs.target)
+        result.finish()   # the report gives the runs still in flight
         written["report_json"], written["report_md"] = "report.json", "report.md"
         result.timings_s["total_s"] = time.perf_counter() - began
         write_report(result, plan, folder, written, target=outputs.target)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
@@ -29,6 +30,8 @@ from w2l_mission.sim.run import RunOptions, RunRecord, default_max_steps, resolv
 
 # Seeds of the plan's random streams, derived from the user's one seed so that each can be replayed.
 NOMINAL_STREAM, RISK_STREAM, OPTIMUM_STREAM, ONLINE_STREAM, PREDICTION_STREAM = 0, 1, 2, 3, 4
+# the fields of `PlanResult` that runs flown in the background fill, and their stage in `timings_s`
+PENDING_STAGES = {"predicted": "prediction_s", "online": "online_s"}
 PREDICTION_RUNS = 200  # executions of the planned schedule the belief's prediction averages over
 # The planner that is no search, the DP's optimal fixed schedule (plan/optimal.py), plans with the mission's
 # CC-POMCP parameters for its budget c_hat.
@@ -84,16 +87,51 @@ class OnlineSummary:
                 "fixes_ci95": list(self.fixes_ci95), "seeds": list(self.seeds)}
 
 
+def run_threads() -> ThreadPoolExecutor:
+    """Threads for seeded runs, one per core (at most 8): the compiled search and filter release the GIL."""
+    return ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8)))
+
+
+@dataclass
+class BackgroundRuns:
+    """Seeded runs submitted to a pool's threads (`submit_runs`), flown while the plan goes on; `summary()` waits
+    for them and gives `summarize(records)`. `seconds` is their span, from the submission to the last run's end,
+    whenever they are waited for."""
+
+    futures: list
+    summarize: Callable[[list], object]
+    started: float
+    ended: list = field(default_factory=list)
+
+    def summary(self) -> tuple[object, float]:
+        records = [future.result() for future in self.futures]
+        return self.summarize(records), max(self.ended, default=self.started) - self.started
+
+
+def submit_runs(pool: ThreadPoolExecutor, auv, params, *, stream_seed: int, runs: int, max_steps: int,
+                planner: str, summarize: Callable[[list], object], policy=None) -> BackgroundRuns:
+    """`runs` runs of `planner` (or `policy`) on the simulated vehicle, seeds `stream_seed` + i, on `pool`'s
+    threads: each run seeds its thread's own generator, so the records do not depend on the threads, nor on
+    what else the pool or the calling thread runs meanwhile."""
+    batch = BackgroundRuns(futures=[], summarize=summarize, started=time.perf_counter())
+
+    def one(i):
+        record = run_model(auv, planner=planner, params=params, seed=stream_seed + i, max_steps=max_steps,
+                           policy=None if policy is None else policy())
+        batch.ended.append(time.perf_counter())
+        return record
+
+    batch.futures.extend(pool.submit(one, i) for i in range(runs))
+    return batch
+
+
 def seeded_runs(auv, params, *, stream_seed: int, runs: int, max_steps: int, planner: str, policy=None) -> list:
     """`runs` runs of `planner` (or `policy`) on the simulated vehicle, seeds `stream_seed` + i, one per core at
-    a time: the compiled search and filter release the GIL, and each run seeds its thread's own generator,
-    so the records do not depend on the threads."""
-    def one(i):
-        return run_model(auv, planner=planner, params=params, seed=stream_seed + i, max_steps=max_steps,
-                         policy=None if policy is None else policy())
-
-    with ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8))) as pool:
-        return list(pool.map(one, range(runs)))
+    a time (`submit_runs`)."""
+    with run_threads() as pool:
+        records, _seconds = submit_runs(pool, auv, params, stream_seed=stream_seed, runs=runs, max_steps=max_steps,
+                                        planner=planner, summarize=list, policy=policy).summary()
+    return records
 
 
 def mean_ci95(values) -> tuple[float, float]:
@@ -105,13 +143,26 @@ def mean_ci95(values) -> tuple[float, float]:
 
 def online_summary(auv, planner: str, params, *, runs: int, seed: int, max_steps: int) -> OnlineSummary:
     """`runs` seeded online runs of `planner` on the vehicle (the true vehicle's noise included)."""
+    with run_threads() as pool:
+        summary, _seconds = submit_online(pool, auv, planner, params, runs=runs, seed=seed,
+                                          max_steps=max_steps).summary()
+    return summary
+
+
+def submit_online(pool: ThreadPoolExecutor, auv, planner: str, params, *, runs: int, seed: int,
+                  max_steps: int) -> BackgroundRuns:
+    """`online_summary`'s runs, on `pool`'s threads."""
     first = derived_seed(seed, ONLINE_STREAM)
-    records = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner=planner)
-    mean, half = mean_ci95([r.localizations for r in records])
-    if runs == 1:
-        half = math.inf
-    return OnlineSummary(runs=int(runs), failures=sum(r.outcome == "failed" for r in records), fixes_mean=mean,
-                         fixes_ci95=(mean - half, mean + half), seeds=(first, first + runs - 1))
+
+    def summarize(records) -> OnlineSummary:
+        mean, half = mean_ci95([r.localizations for r in records])
+        if runs == 1:
+            half = math.inf
+        return OnlineSummary(runs=int(runs), failures=sum(r.outcome == "failed" for r in records), fixes_mean=mean,
+                             fixes_ci95=(mean - half, mean + half), seeds=(first, first + runs - 1))
+
+    return submit_runs(pool, auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner=planner,
+                       summarize=summarize)
 
 
 @dataclass
@@ -147,6 +198,30 @@ class PlanResult:
         return self.auv.path_waypoints(self.schedule)
 
     predicted: dict | None = None       # the planner's belief's risk of the schedule it planned (`belief_prediction`)
+    # the runs still in flight after `start_plan` (by the field each fills), and the threads flying them
+    pending: dict[str, BackgroundRuns] = field(default_factory=dict, repr=False, compare=False)
+    threads: ThreadPoolExecutor | None = field(default=None, repr=False, compare=False)
+
+    def finish(self) -> PlanResult:
+        """The plan with its runs in flight waited for: `predicted` and `online` filled in, their spans in
+        `timings_s` (`prediction_s`, `online_s`). Once done, it returns at once."""
+        try:
+            for name in list(self.pending):
+                value, seconds = self.pending[name].summary()
+                setattr(self, name, value)
+                self.timings_s[PENDING_STAGES[name]] = seconds
+                del self.pending[name]
+        finally:
+            self.abandon()
+        return self
+
+    def abandon(self) -> None:
+        """The runs not yet started cancelled, those flying waited for, the threads freed (where the plan is
+        given up, or after `finish`)."""
+        if self.threads is not None:
+            self.threads.shutdown(wait=True, cancel_futures=True)
+            self.threads = None
+        self.pending.clear()
 
 
 def belief_prediction(auv, schedule, params, *, runs: int, seed: int, max_steps: int) -> dict:
@@ -157,13 +232,26 @@ def belief_prediction(auv, schedule, params, *, runs: int, seed: int, max_steps:
     by the error it has gathered, and starts the next leg from there. The 95 % interval is the wider of the
     mean's (over the runs) and a probability's estimated from `particles` draws (Clopper-Pearson): the belief's
     estimate is no better than its particles."""
-    records = seeded_runs(auv, params, stream_seed=derived_seed(seed, PREDICTION_STREAM), runs=runs,
-                          max_steps=max_steps, planner="schedule", policy=lambda: SchedulePolicy(schedule))
-    p, half = mean_ci95([r.predicted_risk for r in records])
-    particles = int(params.belief.particles)
-    lo, hi = clopper_pearson(int(round(p * particles)), particles)
-    return {"p_fail": p, "p_fail_ci95": [max(0.0, min(lo, p - half)), min(1.0, max(hi, p + half))],
-            "particles": particles, "runs": int(runs), "steps": float(np.mean([r.steps for r in records]))}
+    with run_threads() as pool:
+        predicted, _seconds = submit_prediction(pool, auv, schedule, params, runs=runs, seed=seed,
+                                                max_steps=max_steps).summary()
+    return predicted
+
+
+def submit_prediction(pool: ThreadPoolExecutor, auv, schedule, params, *, runs: int, seed: int,
+                      max_steps: int) -> BackgroundRuns:
+    """`belief_prediction`'s runs, on `pool`'s threads."""
+    particles, planned = int(params.belief.particles), list(schedule)
+
+    def summarize(records) -> dict:
+        p, half = mean_ci95([r.predicted_risk for r in records])
+        lo, hi = clopper_pearson(int(round(p * particles)), particles)
+        return {"p_fail": p, "p_fail_ci95": [max(0.0, min(lo, p - half)), min(1.0, max(hi, p + half))],
+                "particles": particles, "runs": int(runs), "steps": float(np.mean([r.steps for r in records]))}
+
+    return submit_runs(pool, auv, params, stream_seed=derived_seed(seed, PREDICTION_STREAM), runs=runs,
+                       max_steps=max_steps, planner="schedule", summarize=summarize,
+                       policy=lambda: SchedulePolicy(planned))
 
 
 def derived_seed(seed: int, stream: int) -> int:
@@ -215,9 +303,9 @@ def _planner_and_params(scenario, label: str, params):
 
 
 def _nominal_schedule(auv, scenario, planner: str, label: str, params, *, seed: int, keep_particles: bool,
-                      max_steps: int, progress, timings: dict) -> tuple[RunRecord, list[int], dict]:
-    """The planner's schedule along its nominal run, the run, and what its belief predicts for the schedule;
-    `NoSchedule` where the run does not reach the goal or surfaces in a no-surface zone."""
+                      max_steps: int, progress, timings: dict) -> tuple[RunRecord, list[int]]:
+    """The planner's schedule along its nominal run, and the run; `NoSchedule` where the run does not reach
+    the goal or surfaces in a no-surface zone."""
     t0 = time.perf_counter()
     record = run_model(auv, planner=planner, params=params, seed=derived_seed(seed, NOMINAL_STREAM),
                        max_steps=max_steps, options=RunOptions(
@@ -230,15 +318,12 @@ def _nominal_schedule(auv, scenario, planner: str, label: str, params, *, seed: 
                          f"{record.outcome}{cause} after {record.steps} steps; no schedule to export. Raise "
                          "model.max_steps, or give the planner more simulations or a route with more room", label)
     schedule = schedule_from_record(record)
-    t0 = time.perf_counter()
-    predicted = belief_prediction(auv, schedule, params, runs=PREDICTION_RUNS, seed=seed, max_steps=max_steps)
-    timings["prediction_s"] = time.perf_counter() - t0
     cells = nearest_cells(auv.point_cells(schedule))
     in_zone = [i for i, cell in zip(schedule, cells) if scenario.grid.classes[tuple(cell)] == NO_SURFACE]
     if in_zone:
         raise NoSchedule(f"{label} scheduled a surfacing inside a no-surface zone (decision point {in_zone[0]}); "
                          "refusing to export it. Give the planner more simulations or particles", label)
-    return record, schedule, predicted
+    return record, schedule
 
 
 def _optimal_export(optimum: Optimum, c_hat: float) -> tuple[list[int], Certified, dict]:
@@ -279,9 +364,14 @@ def _review_executions(auv, schedule, *, runs: int, seed: int, max_steps: int) -
                                        max_steps=max_steps)]
 
 
-def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int = 1000, params=None,
-              keep_particles: bool = True, progress=None, max_runs: int = DEFAULT_MAX_RUNS,
-              leg_runs: int = 2000, online_runs: int = 0) -> PlanResult:
+def make_plan(scenario, **options) -> PlanResult:
+    """The plan of `start_plan(scenario, **options)`, its runs in flight waited for (`PlanResult.finish`)."""
+    return start_plan(scenario, **options).finish()
+
+
+def start_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int = 1000, params=None,
+               keep_particles: bool = True, progress=None, max_runs: int = DEFAULT_MAX_RUNS,
+               leg_runs: int = 2000, online_runs: int = 0) -> PlanResult:
     """Plan the mission: the schedule from `planner` (a planner or a named configuration of
     `w2l_mission.sim.configs`, or `optimal`) along the nominal outcome; the optimal fixed schedule for the
     budget as reference; the planner's schedule made budget-tight (`tighten`: certified within c_hat, at most
@@ -291,6 +381,11 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
 
     `online_runs` seeded runs of an online planner on the vehicle say what it would do with the planner on
     board (`online_summary`): the fixed schedule is what a vehicle without one flies.
+
+    Those runs and the belief's prediction (`belief_prediction`) fly on threads of their own from the moment
+    their model (and schedule) exist, beside the rest of the plan, and are still in flight when this returns:
+    `PlanResult.finish()` waits for them (a caller can write the files that do not need them meanwhile), or
+    `abandon()` gives them up. Every run seeds its own stream: the figures are the same either way.
 
     `progress(stage, done, total)` is called as the work advances (for a progress bar).
     """
@@ -310,35 +405,48 @@ def make_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int =
     max_steps = default_max_steps(auv.n_points, scenario.model)
     certifier = Certifier(auv, auv.n_points, float(params.search.c_hat), runs=runs, max_runs=max_runs, seed=risk_seed,
                           max_steps=max_steps)
-    record = predicted = None
+    result = PlanResult(scenario=scenario, planner=planner, label=label, params=params, seed=int(seed),
+                        runs=int(runs), record=None, schedule=[], chosen=None, auv=auv, timings_s=timings,
+                        optimum=optimum, max_runs=int(max_runs), route_choice=route_choice, threads=run_threads())
+    try:
+        _plan_schedule(result, certifier, keep_particles=keep_particles, progress=progress, online_runs=online_runs)
+    except BaseException:
+        result.abandon()
+        raise
+    return result
+
+
+def _plan_schedule(result: PlanResult, certifier: Certifier, *, keep_particles: bool, progress,
+                   online_runs: int) -> None:
+    """`start_plan`'s schedule into `result`: the planner's or the optimum's, certified; the policies compared;
+    the review's executions. The belief's prediction and the online runs are submitted to `result.threads`
+    after the nominal run, so that its decision times (the report's) are the planner's alone."""
+    scenario, auv, optimum, timings = result.scenario, result.auv, result.optimum, result.timings_s
+    planner, label, params, seed = result.planner, result.label, result.params, result.seed
+    max_steps = certifier.max_steps
     if planner_entry(planner).optimal:
         schedule, cert, repair = _optimal_export(optimum, certifier.c_hat)
     else:
-        record, schedule, predicted = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,
-                                                        keep_particles=keep_particles, max_steps=max_steps,
-                                                        progress=progress, timings=timings)
+        result.record, schedule = _nominal_schedule(auv, scenario, planner, label, params, seed=seed,
+                                                    keep_particles=keep_particles, max_steps=max_steps,
+                                                    progress=progress, timings=timings)
+        result.pending["predicted"] = submit_prediction(result.threads, auv, schedule, params, runs=PREDICTION_RUNS,
+                                                        seed=seed, max_steps=max_steps)
+        if online_runs and planner in ONLINE_PLANNERS:
+            result.pending["online"] = submit_online(result.threads, auv, planner, params, runs=online_runs,
+                                                     seed=seed, max_steps=max_steps)
         t0 = time.perf_counter()
         schedule, cert, repair = tighten(certifier, label, schedule, optimum)
         schedule, cert, repair["export"] = best_certified(certifier, label, schedule, cert, optimum)
         timings["certify_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    summaries = _compared_policies(scenario, auv, label, cert, schedule, runs=runs, seed=risk_seed,
+    summaries = _compared_policies(scenario, auv, label, cert, schedule, runs=certifier.runs, seed=certifier.seed,
                                    max_steps=max_steps, progress=progress)
     timings["risk_s"] = time.perf_counter() - t0
-    online = None
-    if online_runs and planner in ONLINE_PLANNERS:
-        if progress:
-            progress("online runs", 0, 1)
-        t0 = time.perf_counter()
-        online = online_summary(auv, planner, params, runs=online_runs, seed=seed, max_steps=max_steps)
-        timings["online_s"] = time.perf_counter() - t0
-    executions = (_review_executions(auv, schedule, runs=runs, seed=risk_seed, max_steps=max_steps)
-                  if keep_particles else [])
-    return PlanResult(scenario=scenario, planner=planner, label=label, params=params, seed=int(seed), runs=int(runs),
-                      record=record, schedule=schedule, chosen=summaries[0], auv=auv, baselines=summaries[1:],
-                      timings_s=timings, certified=cert, optimum=optimum, repair=repair, max_runs=int(max_runs),
-                      route_choice=route_choice, executions=executions, online=online,
-                      predicted=predicted)
+    result.schedule, result.certified, result.repair = schedule, cert, repair
+    result.chosen, result.baselines = summaries[0], summaries[1:]
+    result.executions = (_review_executions(auv, schedule, runs=certifier.runs, seed=certifier.seed,
+                                            max_steps=max_steps) if keep_particles else [])
 
 
 def _step_to_within(certifier: Certifier, label: str, schedule, cert: Certified, optimum: Optimum,

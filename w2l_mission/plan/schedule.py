@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
-from scipy.stats import beta
+from scipy.special import betaincinv
 
 from w2l_mission.problems.auv.layout import ACTIVE, CAUSE_NAMES, FAILED, GOAL, LOCALIZE, MOVE, STATUS
 from w2l_mission.problems.auv.policies import every_k_action, fixes_passed, next_scheduled, scheduled_action
@@ -127,10 +127,12 @@ def simulator_of(auv) -> tuple:
 
 
 def clopper_pearson(failures: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Exact binomial confidence interval for a probability from `failures` out of `n`."""
+    """Exact binomial confidence interval for a probability from `failures` out of `n`: the beta quantiles, by
+    the inverse regularized incomplete beta function (what `scipy.stats.beta.ppf` computes, the same numbers,
+    without importing scipy.stats, which was a tenth of `w2l plan`'s warm time)."""
     alpha = 1.0 - level
-    lo = 0.0 if failures == 0 else float(beta.ppf(alpha / 2, failures, n - failures + 1))
-    hi = 1.0 if failures == n else float(beta.ppf(1 - alpha / 2, failures + 1, n - failures))
+    lo = 0.0 if failures == 0 else float(betaincinv(failures, n - failures + 1, alpha / 2))
+    hi = 1.0 if failures == n else float(betaincinv(failures + 1, n - failures, 1 - alpha / 2))
     return lo, hi
 
 
