@@ -406,42 +406,54 @@ def direction_field(classes: np.ndarray, path: np.ndarray) -> np.ndarray:
     the path re-joins ahead rather than behind. Land and water that cannot reach the path get NO_DIRECTION.
     """
     classes = np.asarray(classes)
-    path = np.asarray(path, dtype=np.int64)
-    height, width = classes.shape
+    path = np.asarray(path, dtype=np.int64).reshape(-1, 2)
     field = np.full(classes.shape, NO_DIRECTION, dtype=np.int8)
-    distance = np.full(classes.shape, -1, dtype=np.int64)
-    progress = np.full(classes.shape, -1, dtype=np.int64)  # index of the waypoint a cell's route re-joins
     step_to_command = {(-1, 0): UP, (1, 0): DOWN, (0, -1): LEFT, (0, 1): RIGHT}
-    for index, (row, col) in enumerate(path):
+    for index in range(len(path) - 1):
+        d_row, d_col = path[index + 1] - path[index]
+        field[path[index, 0], path[index, 1]] = step_to_command[(int(d_row), int(d_col))]
+    _spread_directions(np.ascontiguousarray(classes == LAND), path, field)
+    return field
+
+
+@njit(cache=True, nogil=True)
+def _spread_directions(land, path, field):
+    """`direction_field` off the path: breadth-first from the path, one ring at a time (a grid of a whole chart
+    has some 10^5 cells, which this visits once each). A cell's progress is the best progress among its
+    neighbours in the previous ring, which needs that whole ring settled first."""
+    height, width = land.shape
+    distance = np.full(land.shape, -1, np.int64)
+    progress = np.full(land.shape, -1, np.int64)  # index of the waypoint a cell's route re-joins
+    ring = np.empty(max(path.shape[0], height * width), np.int64)   # cells as row * width + col
+    next_ring = np.empty(height * width, np.int64)
+    for index in range(path.shape[0]):
+        row, col = path[index, 0], path[index, 1]
         distance[row, col] = 0
         progress[row, col] = index
-        if index + 1 < len(path):
-            d_row, d_col = path[index + 1] - path[index]
-            field[row, col] = step_to_command[(int(d_row), int(d_col))]
-    # Breadth-first, one ring at a time: a cell's progress is the best progress among its neighbours in the
-    # previous ring, which needs that whole ring settled first.
-    ring = [tuple(cell) for cell in path.tolist()]
-    depth = 0
-    while ring:
+        ring[index] = row * width + col
+    size, depth = path.shape[0], 0
+    while size > 0:
         depth += 1
-        next_ring: list[tuple[int, int]] = []
-        for row, col in ring:
-            for d_row, d_col in STEPS:
-                r, c = row + int(d_row), col + int(d_col)
-                if 0 <= r < height and 0 <= c < width and classes[r, c] != LAND and distance[r, c] == -1:
+        grown = 0
+        for k in range(size):
+            row, col = ring[k] // width, ring[k] % width
+            for step in range(4):
+                r, c = row + STEPS[step, 0], col + STEPS[step, 1]
+                if 0 <= r < height and 0 <= c < width and not land[r, c] and distance[r, c] == -1:
                     distance[r, c] = depth
-                    next_ring.append((r, c))
-        for r, c in next_ring:
+                    next_ring[grown] = r * width + c
+                    grown += 1
+        for k in range(grown):
+            r, c = next_ring[k] // width, next_ring[k] % width
             best_progress, best_command = -1, NO_DIRECTION
-            for command, (d_row, d_col) in enumerate(STEPS):
-                nr, nc = r + int(d_row), c + int(d_col)
+            for command in range(4):
+                nr, nc = r + STEPS[command, 0], c + STEPS[command, 1]
                 if 0 <= nr < height and 0 <= nc < width and distance[nr, nc] == depth - 1:
                     if progress[nr, nc] > best_progress:
                         best_progress, best_command = progress[nr, nc], command
             progress[r, c] = best_progress
             field[r, c] = best_command
-        ring = next_ring
-    return field
+        ring, next_ring, size = next_ring, ring, grown
 
 
 # --- the route a vehicle flies ---------------------------------------------------------------------------
