@@ -36,6 +36,7 @@ class RouteCandidate:
     mission_time_s: float                    # transit at speed plus the optimum's surfacings; inf: none certifies
     transit_s: float = 0.0                   # the route at the vehicle's speed
     optimum_s: float = 0.0                   # the time its optimum took
+    auv: object = field(default=None, repr=False, compare=False)   # the model built on it (the plan's, if chosen)
 
     @property
     def fixes(self) -> int | None:
@@ -160,7 +161,7 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
             # it cannot win: surfacings only add to its transit, which is already longer than the best's mission
             candidates.append(RouteCandidate(clearance_m=float(clearance), scenario=option,
                                              length_m=auv.route_length_m, vertices=len(option.route_cells),
-                                             optimum=None, mission_time_s=math.inf, transit_s=transit))
+                                             optimum=None, mission_time_s=math.inf, transit_s=transit, auv=auv))
             continue
         began = time.perf_counter()
         optimum = find_optimum(option, auv, n, c_hat, runs=runs, max_runs=max_runs, seed=seed, leg_runs=leg_runs,
@@ -168,7 +169,7 @@ def choose_route(scenario, params, *, count: int | None = None, clearance_m: flo
         candidates.append(RouteCandidate(clearance_m=float(clearance), scenario=option, length_m=auv.route_length_m,
                                          vertices=len(option.route_cells), optimum=optimum,
                                          mission_time_s=mission_time_s(option, auv, optimum), transit_s=transit,
-                                         optimum_s=time.perf_counter() - began))
+                                         optimum_s=time.perf_counter() - began, auv=auv))
     chosen = min(range(len(candidates)),
                  key=lambda k: (candidates[k].mission_time_s, candidates[k].optimum is None, candidates[k].length_m, k))
     why = _why_chosen(candidates, chosen, user_route=user_route, metric=metric, tried=len(clearances), c_hat=c_hat)

@@ -401,7 +401,8 @@ def start_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int 
     scenario, optimum = route_choice.scenario, route_choice.optimum
     timings["optimum_s"] = route_choice.candidates[route_choice.chosen].optimum_s
     timings["route_choice_s"] = time.perf_counter() - t0 - timings["optimum_s"]
-    auv = build_auv_model(scenario, params)
+    # the chosen candidate's model is the plan's: the same route and parameters
+    auv = route_choice.candidates[route_choice.chosen].auv or build_auv_model(scenario, params)
     max_steps = default_max_steps(auv.n_points, scenario.model)
     certifier = Certifier(auv, auv.n_points, float(params.search.c_hat), runs=runs, max_runs=max_runs, seed=risk_seed,
                           max_steps=max_steps)
