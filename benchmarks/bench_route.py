@@ -1,21 +1,34 @@
 """Plan time against route length (docs/DESIGN.md, "The optimal fixed schedule", "Speed"): `make_plan` on a coast of
-repeating headlands, the route 5, 10, 20 and 40 km long, warm, with its stages.
+repeating headlands, the route 5, 10, 20 and 40 km long, warm, with its stages; then the whole `w2l plan` job
+on one S-57 chart for a route of about 10 km and one of about 40 km.
 
-    python benchmarks/bench_route.py [--lengths 5 10 20 40] [--repeat 1]
+    python benchmarks/bench_route.py [--lengths 5 10 20 40] [--repeat 1] [--no-chart | --chart-only]
 
 The coast is made in code so that every length has the same water: land to the north with a headland every
 2 km reaching to 150 m of the route, open water 1.7 km to the south, 50 m cells, the metric model at its
 defaults (2 % dead reckoning, 100 m between decisions), CC-POMCP at its defaults, 1,000 Monte-Carlo runs.
 What grows with the length is the route alone, so a plan linear in it shows the same seconds per km on each row.
 Warm: the compiled code is loaded by one untimed plan first.
+
+The chart: an S-57 cell of the whole of St. Thomas written into a temporary folder (`island_chart`), made as
+maps/stt-chart/ is: the real GSHHG coastline and airport landfill of maps/stt/, made-up depths (a 0-5 m band
+within 70 m of the coast, 5-50 m beyond) and a made-up reef (0-2 m) from the island's west end to the chart's
+edge, so that the long route goes round the east end. Two missions on it, the same grid (50 m cells, 16 x 30
+km): Brewers Bay to beyond Water Island (about 10.7 km), and from the north-west coast round the east end to the
+south-west (about 38.7 km). Each is `w2l plan` as the command runs it (`app.plan.plan_mission`: the chart read
+and rasterised, the route candidates searched and compared, the plan, the certification, 10 online runs, every
+file but the review), warm; its time is report.json's `total_s`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import statistics
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from _common import cpu_name  # benchmarks/ is on sys.path when run as a script
@@ -49,6 +62,102 @@ def coast_scenario(length_km: float):
                               planners=None)
 
 
+ISLAND = (-65.07, 18.28, -64.80, 18.42)   # the chart's cover and the missions' bounds (lon_min, lat_min, ...)
+WEST_REEF = (-65.071, 18.347, -65.038, 18.357)
+CHART_ROUTES = {"10 km": ((-64.978, 18.335), (-64.895, 18.305)), "40 km": ((-65.0, 18.385), (-64.99, 18.322))}
+MAPS = Path(__file__).resolve().parents[1] / "maps"
+
+
+def island_chart(folder: Path) -> Path:
+    """The benchmark's S-57 cell of St. Thomas (the module's docstring says what is real and what made up)."""
+    import shapely
+    from pyproj import Transformer
+
+    from w2l_mission.geo.enc_write import EncFeature, write_enc
+
+    def layer(name):
+        text = json.loads((MAPS / "stt" / name).read_text())
+        return [shapely.geometry.shape(f["geometry"]) for f in text["features"]]
+
+    to_utm = Transformer.from_crs(4326, "EPSG:32620", always_xy=True)
+    to_lonlat = Transformer.from_crs("EPSG:32620", 4326, always_xy=True)
+
+    def utm(g):
+        return shapely.transform(g, lambda x, y: to_utm.transform(x, y), interleaved=False)
+
+    def lonlat(g):
+        return shapely.transform(g, lambda x, y: to_lonlat.transform(x, y), interleaved=False)
+
+    cover = shapely.box(*ISLAND)
+    land_ll = shapely.intersection(shapely.union_all(layer("gshhg_f_land_stt.geojson")
+                                                     + layer("runway_landfill.geojson")), cover)
+    land = utm(land_ll)
+    reef = utm(shapely.box(*WEST_REEF)).difference(land)
+    sea = utm(cover).difference(land).difference(reef)
+    shallow = sea.intersection(land.buffer(70.0, quad_segs=4))
+    features = [EncFeature("M_COVR", cover, {"CATCOV": 1})]
+    features += [EncFeature("LNDARE", p) for p in shapely.get_parts(land_ll)]
+    features += [EncFeature("COALNE", line) for line in shapely.get_parts(land_ll.boundary) if line.length > 0]
+    for area, drval1, drval2 in ((reef, 0.0, 2.0), (shallow, 0.0, 5.0), (sea.difference(shallow), 5.0, 50.0)):
+        features += [EncFeature("DEPARE", p, {"DRVAL1": drval1, "DRVAL2": drval2})
+                     for p in shapely.get_parts(lonlat(area.simplify(5.0))) if p.area > 0]
+    features += [EncFeature("ACHARE", a) for a in layer("anchorages_no_surface.geojson")]
+    return write_enc(folder / "US5STTBX.000", features, comment="MADE FOR A BENCHMARK, NOT FOR NAVIGATION")
+
+
+def chart_mission(folder: Path, name: str, start, goal) -> Path:
+    path = folder / f"{name.replace(' ', '')}.toml"
+    path.write_text(f"""name = "island-{name.replace(' ', '')}"
+start = [{start[0]}, {start[1]}]
+goal = [{goal[0]}, {goal[1]}]
+bounds = [{', '.join(str(v) for v in ISLAND)}]
+cell_size_m = 50.0
+clearance_m = 100.0
+snap_max_m = 400.0
+[map]
+enc = ["US5STTBX.000"]
+under_keel_clearance_m = 1.0
+[vehicle]
+transit_depth_m = 4.0
+[vehicle.navigation]
+model = "metric"
+""")
+    return path
+
+
+def chart_table(repeat: int) -> None:
+    """The whole `w2l plan` job, warm, for the chart's two routes."""
+    from w2l_mission.app.plan import PlanRequest, plan_mission
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        island_chart(folder)
+        requests = [PlanRequest(mission=str(chart_mission(folder, name, start, goal)), output=folder / "out",
+                                force=True, review="none") for name, (start, goal) in CHART_ROUTES.items()]
+        plan_mission(requests[0])   # warm: the compiled code loaded
+        rows = []
+        for name, request in zip(CHART_ROUTES, requests):
+            outcomes = [plan_mission(request) for _ in range(repeat)]
+            totals = [o.result.timings_s["total_s"] for o in outcomes]
+            result = outcomes[0].result
+            rows.append((name, result.auv.route_length_m / 1000, result.auv.n_points, len(result.schedule),
+                         statistics.median(totals), result.timings_s))
+    print(f"\nw2l plan, the whole job (app.plan.plan_mission: chart read and rasterised, 3 route candidates, "
+          f"CC-POMCP, 1,000 Monte-Carlo runs, 10 online runs, the files), on one S-57 chart of St. Thomas, warm, "
+          f"median of {repeat}; {cpu_name()}")
+    stages = STAGES + [("online_s", "online")]
+    header = (f"{'route':>7}{'km':>7}{'points':>8}{'fixes':>7}{'job s':>8}"
+              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in stages) + f"{'s / km':>8}{'x first':>9}")
+    print(header)
+    print("-" * len(header))
+    for name, km, points, fixes, total, timings in rows:
+        print(f"{name:>7}{km:>7.1f}{points:>8}{fixes:>7}{total:>8.2f}"
+              + "".join(f"{timings.get(key, 0.0):>{len(label) + 4}.2f}" for key, label in stages)
+              + f"{total / km:>8.2f}{total / rows[0][4]:>9.2f}")
+    print("(the prediction and the online runs fly beside the certification, the comparison and the files: their "
+          "columns overlap the others)")
+
+
 def _plan(scenario, runs: int):
     t0 = time.perf_counter()
     result = make_plan(scenario, planner="cc-pomcp", seed=0, runs=runs)
@@ -60,7 +169,18 @@ def main() -> None:
     parser.add_argument("--lengths", type=float, nargs="+", default=[5, 10, 20, 40], help="route lengths, km")
     parser.add_argument("--repeat", type=int, default=1, help="warm plans per length (median)")
     parser.add_argument("--runs", type=int, default=1000, help="Monte-Carlo runs (w2l plan's default)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--no-chart", action="store_true", help="the coast's table only")
+    which.add_argument("--chart-only", action="store_true", help="the chart's table only")
     args = parser.parse_args()
+    if not args.chart_only:
+        coast_table(args)
+    if not args.no_chart:
+        chart_table(args.repeat)
+
+
+def coast_table(args) -> None:
+    """`make_plan` on the coast of headlands, every length."""
     _plan(coast_scenario(min(args.lengths)), args.runs)   # warm-up: loads the compiled code
     rows = []
     for length in args.lengths:

@@ -1,6 +1,7 @@
 """The Monte-Carlo risk of a fixed schedule against an exact computation on a tiny grid."""
 
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,8 +9,10 @@ import pytest
 from w2l_mission.geo.grid import LAND, NO_DIRECTION, NO_SURFACE, STEPS, GridMap
 from w2l_mission.geo.path import astar_path, direction_field
 from w2l_mission.params import ModelParams, paper_params
-from w2l_mission.plan.schedule import clopper_pearson, estimate_risk
+from w2l_mission.plan.schedule import GrowingEstimate, clopper_pearson, estimate_risk
 from w2l_mission.problems.auv.grid.builder import build_grid_model
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
 
 def corner_grid():
@@ -114,6 +117,35 @@ def test_same_seed_same_estimate_and_every_k_policy_surfaces_more_often():
     assert a.to_json() == b.to_json()
     m3 = estimate_risk(auv, len(path), policy="m3", every_k=3, runs=500, seed=3)
     assert a.surfacings_mean > m3.surfacings_mean > 0
+
+
+def _same_estimate(a, b) -> bool:
+    return a.to_json() == b.to_json() and np.array_equal(a.cumulative_risk, b.cumulative_risk)
+
+
+@pytest.mark.parametrize("model", ["paper-grid", "metric"])
+def test_a_growing_estimate_flies_only_the_added_runs_and_gives_estimate_risks_numbers(model):
+    """A certification doubles its runs: each estimate is `estimate_risk`'s at that count bit for bit, flying
+    only the runs past the last one (all again where fewer are asked)."""
+    if model == "metric":
+        from w2l_mission.problems.auv import build_auv_model
+        from w2l_mission.scenario import load_scenario
+        from w2l_mission.sim.configs import scenario_params
+
+        scenario = load_scenario(MISSIONS / "stt.toml")
+        auv = build_auv_model(scenario, scenario_params(scenario, "cc-pomcp")[1])
+        n_points, schedule = auv.n_points, [10, 25, 38]
+    else:
+        grid, path, direction = corner_grid()
+        auv = build_grid_model(grid.classes, direction, tuple(path[-1]), ModelParams(), paper_params("cc-pomcp"),
+                               path=path)
+        n_points, schedule = len(path), [3]
+    growing = GrowingEstimate(auv, n_points, policy="fixed", schedule=schedule, seed=4)
+    for runs, calls in ((100, 1), (200, 2), (400, 3), (400, 3), (150, 1), (300, 2)):
+        grown = growing.estimate(runs)
+        assert _same_estimate(grown, estimate_risk(auv, n_points, policy="fixed", schedule=schedule, runs=runs,
+                                                   seed=4)), runs
+        assert len(growing.flown) == calls and sum(len(f[0]) for f in growing.flown) == runs
 
 
 def test_clopper_pearson_bounds():

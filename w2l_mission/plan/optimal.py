@@ -32,7 +32,7 @@ from numba import njit, types
 
 from w2l_mission.constants import FAILURE_THRESHOLD
 from w2l_mission.geo.grid import NO_SURFACE
-from w2l_mission.plan.schedule import RiskEstimate, _start_states, estimate_risk, simulator_of
+from w2l_mission.plan.schedule import GrowingEstimate, RiskEstimate, _start_states, simulator_of
 from w2l_mission.problems.auv.builders import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
 from w2l_mission.problems.auv.policies import fixes_passed, next_scheduled, scheduled_action
@@ -388,11 +388,13 @@ def certify(auv, n_points: int, schedule, c_hat: float, *, policy: str, runs: in
             max_steps: int = 0) -> Certified:
     """The schedule's risk, `runs` executions doubled (to at most `max_runs`) until the Clopper-Pearson 95 %
     interval lies at or under c_hat (within) or above it (over). The same seed at every size: the first runs
-    of a larger estimate are the smaller one's, so doubling only adds executions."""
+    of a larger estimate are the smaller one's, so doubling only adds executions, and only those are flown
+    (`GrowingEstimate`)."""
     n = int(runs)
     tried = []
+    estimates = GrowingEstimate(auv, n_points, policy=policy, schedule=schedule, seed=seed, max_steps=max_steps)
     while True:
-        risk = estimate_risk(auv, n_points, policy=policy, schedule=schedule, runs=n, seed=seed, max_steps=max_steps)
+        risk = estimates.estimate(n)
         tried.append(n)
         lo, hi = risk.p_fail_ci95
         if not math.isfinite(c_hat):

@@ -45,6 +45,7 @@ class FixedPolicy(NamedTuple):
     runs: int
     max_steps: int
     seed: int
+    fresh: int       # 1: the stream seeded with `seed` first; 0: drawn on from where this thread's stream is
 
 
 _SIMULATE_SIG = types.UniTuple(types.int64[::1], 5)(
@@ -67,7 +68,8 @@ def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
     depend on it. The rules are the policies' own (`problems.auv.policies`)."""
     sim_step, legal, progress_of, mi, mf = simulator
     n_runs = policy.runs
-    np.random.seed(policy.seed)
+    if policy.fresh:
+        np.random.seed(policy.seed)
     outcome = np.full(n_runs, OUT_TIMEOUT, np.int64)
     cause = np.zeros(n_runs, np.int64)
     surfacings = np.zeros(n_runs, np.int64)
@@ -171,14 +173,47 @@ def estimate_risk(auv, n_points: int, *, policy: str, schedule=None, every_k: in
     `every_k` moves. `auv` is a built AUV model (`w2l_mission.problems.auv`), `n_points` its number of
     waypoints (paper-grid) or stations (metric). Each run starts from the vehicle's state at the start with its
     errors drawn by the same seeded stream."""
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
-    kind = EVERY_K_MOVES if every_k > 0 else BY_WAYPOINT
-    schedule_arr = np.array(sorted(schedule or []), np.int64)
-    starts = _start_states(auv, runs, seed)
-    settings = FixedPolicy(kind, int(every_k), int(runs), step_limit(n_points, max_steps), int(seed))
-    outcome, cause, surfacings, progress, arrival = _simulate(simulator_of(auv), starts, schedule_arr, settings,
-                                                              np.zeros((0, 1, 4)))
+    return GrowingEstimate(auv, n_points, policy=policy, schedule=schedule, every_k=every_k, seed=seed,
+                           max_steps=max_steps).estimate(runs)
+
+
+class GrowingEstimate:
+    """`estimate_risk` of one policy and seed at more and more runs (a certification doubles them), each
+    `estimate(runs)` the same numbers as `estimate_risk(..., runs=runs)`, flying only the runs past the last
+    estimate's where it can: the runs of one estimate are flown in order from one seeded stream, so the first
+    ones of a larger estimate are the smaller one's whenever their start states are (a model's start draws
+    may not be a prefix of a larger draw: then every run is flown again). Numba's stream is the thread's own
+    and is left where the last run ended, so the next runs are drawn on from it: `estimate` must be called
+    on one thread, with no other compiled draw on it in between."""
+
+    def __init__(self, auv, n_points: int, *, policy: str, schedule=None, every_k: int = 0, seed: int = 0,
+                 max_steps: int = 0):
+        self.auv, self.n_points, self.policy, self.seed = auv, int(n_points), policy, int(seed)
+        self.kind = EVERY_K_MOVES if every_k > 0 else BY_WAYPOINT
+        self.every_k, self.max_steps = int(every_k), step_limit(n_points, max_steps)
+        self.schedule = np.array(sorted(schedule or []), np.int64)
+        self.starts = np.zeros((0, 0))
+        self.flown: list[tuple] = []   # per call of the simulator: (outcome, cause, surfacings, progress, arrival)
+
+    def estimate(self, runs: int) -> RiskEstimate:
+        if runs < 1:
+            raise ValueError(f"runs must be >= 1, got {runs}")
+        starts = _start_states(self.auv, runs, self.seed)
+        done = len(self.starts)
+        if not (0 < done <= runs and np.array_equal(starts[:done], self.starts)):
+            done, self.flown = 0, []
+        if runs > done:
+            settings = FixedPolicy(self.kind, self.every_k, int(runs - done), self.max_steps, self.seed, int(done == 0))
+            self.flown.append(_simulate(simulator_of(self.auv), np.ascontiguousarray(starts[done:]), self.schedule,
+                                        settings, np.zeros((0, 1, 4))))
+        self.starts = starts
+        return _risk_of(self.policy, self.seed, self.n_points, runs,
+                        *(np.concatenate(column)[:runs] for column in zip(*self.flown)))
+
+
+def _risk_of(policy: str, seed: int, n_points: int, runs: int, outcome, cause, surfacings, progress,
+             arrival) -> RiskEstimate:
+    """The figures of `runs` simulated executions (`_simulate_fixed_policy`'s arrays)."""
     failed = outcome == OUT_FAILED
     n_fail = int(failed.sum())
     by_cause = {name: int(np.count_nonzero(failed & (cause == code)))
@@ -216,7 +251,7 @@ def sample_executions(auv, n_points: int, schedule, *, runs: int, seed: int, max
     max_steps = step_limit(n_points, max_steps)
     starts = _start_states(auv, runs, seed)
     tracks = np.empty((runs, max_steps + 1, 4))
-    settings = FixedPolicy(BY_WAYPOINT, 0, int(runs), max_steps, int(seed))
+    settings = FixedPolicy(BY_WAYPOINT, 0, int(runs), max_steps, int(seed), 1)
     outcome, cause, _surfacings, _progress, _arrival = _simulate(simulator_of(auv), starts, schedule_arr, settings,
                                                                  tracks)
     failed = list(np.flatnonzero(outcome == OUT_FAILED)[:failing])
