@@ -137,31 +137,39 @@ def chart_table(repeat: int) -> None:
         plan_mission(requests[0])   # warm: the compiled code loaded
         rows = []
         for name, request in zip(CHART_ROUTES, requests):
-            outcomes = [plan_mission(request) for _ in range(repeat)]
-            totals = [o.result.timings_s["total_s"] for o in outcomes]
-            result = outcomes[0].result
+            timed = [_cpu_timed(plan_mission, request) for _ in range(repeat)]
+            result = timed[0][1].result
             rows.append((name, result.auv.route_length_m / 1000, result.auv.n_points, len(result.schedule),
-                         statistics.median(totals), result.timings_s))
+                         statistics.median(o.result.timings_s["total_s"] for _, o in timed),
+                         statistics.median(cpu for cpu, _ in timed), result.timings_s))
     print(f"\nw2l plan, the whole job (app.plan.plan_mission: chart read and rasterised, 3 route candidates, "
           f"CC-POMCP, 1,000 Monte-Carlo runs, 10 online runs, the files), on one S-57 chart of St. Thomas, warm, "
           f"median of {repeat}; {cpu_name()}")
     stages = STAGES + [("online_s", "online")]
-    header = (f"{'route':>7}{'km':>7}{'points':>8}{'fixes':>7}{'job s':>8}"
-              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in stages) + f"{'s / km':>8}{'x first':>9}")
+    header = (f"{'route':>7}{'km':>7}{'points':>8}{'fixes':>7}{'job s':>8}{'x first':>9}{'cpu s':>8}{'x first':>9}"
+              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in stages) + f"{'s / km':>8}")
     print(header)
     print("-" * len(header))
-    for name, km, points, fixes, total, timings in rows:
-        print(f"{name:>7}{km:>7.1f}{points:>8}{fixes:>7}{total:>8.2f}"
-              + "".join(f"{timings.get(key, 0.0):>{len(label) + 4}.2f}" for key, label in stages)
-              + f"{total / km:>8.2f}{total / rows[0][4]:>9.2f}")
-    print("(the prediction and the online runs fly beside the certification, the comparison and the files: their "
-          "columns overlap the others)")
+    for name, km, points, fixes, total, cpu, timings in rows:
+        print(f"{name:>7}{km:>7.1f}{points:>8}{fixes:>7}{total:>8.2f}{total / rows[0][4]:>9.2f}{cpu:>8.2f}"
+              f"{cpu / rows[0][5]:>9.2f}" + "".join(f"{timings.get(key, 0.0):>{len(label) + 4}.2f}"
+                                                    for key, label in stages) + f"{total / km:>8.2f}")
+    print("(cpu s: the process's CPU seconds over the job, every thread, which another job's load on the cores "
+          "changes less than the wall time; the prediction and the online runs fly beside the certification, the "
+          "comparison and the files: their columns overlap the others)")
+
+
+def _cpu_timed(function, *args):
+    """(the process's CPU seconds over the call, every thread's, and what it returned)."""
+    began = time.process_time()
+    value = function(*args)
+    return time.process_time() - began, value
 
 
 def _plan(scenario, runs: int):
     t0 = time.perf_counter()
-    result = make_plan(scenario, planner="cc-pomcp", seed=0, runs=runs)
-    return time.perf_counter() - t0, result
+    cpu, result = _cpu_timed(lambda: make_plan(scenario, planner="cc-pomcp", seed=0, runs=runs))
+    return time.perf_counter() - t0, cpu, result
 
 
 def main() -> None:
@@ -186,25 +194,26 @@ def coast_table(args) -> None:
     for length in args.lengths:
         scenario = coast_scenario(length)
         timings = [_plan(scenario, args.runs) for _ in range(args.repeat)]
-        result = timings[0][1]
+        result = timings[0][2]
         stages = result.timings_s
         rows.append((length, result.auv.n_points, result.optimum.fixes, len(result.schedule),
-                     statistics.median(t for t, _ in timings), [stages.get(key, 0.0) for key, _ in STAGES]))
+                     statistics.median(t for t, _, _ in timings), statistics.median(c for _, c, _ in timings),
+                     [stages.get(key, 0.0) for key, _ in STAGES]))
     base = next((r for r in rows if r[0] == 10), rows[0])
     print(f"w2l plan (make_plan, CC-POMCP, {args.runs} Monte-Carlo runs) on a coast of headlands, warm, median of "
           f"{args.repeat}; {cpu_name()}, Python {platform.python_version()}")
-    header = (f"{'km':>5}{'points':>8}{'optimum':>9}{'fixes':>7}{'plan s':>9}"
-              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in STAGES)
-              + f"{'s / km':>8}{'x ' + format(base[0], 'g') + ' km':>10}")
+    versus = "x " + format(base[0], "g") + " km"
+    header = (f"{'km':>5}{'points':>8}{'optimum':>9}{'fixes':>7}{'plan s':>9}{versus:>10}{'cpu s':>8}{versus:>10}"
+              + "".join(f"{name + ' s':>{len(name) + 4}}" for _, name in STAGES) + f"{'s / km':>8}")
     print(header)
     print("-" * len(header))
-    for km, points, optimum, fixes, total, seconds in rows:
+    for km, points, optimum, fixes, total, cpu, seconds in rows:
         print(f"{km:>5g}{points:>8}{optimum if optimum is not None else '-':>9}{fixes:>7}{total:>9.2f}"
-              + "".join(f"{t:>{len(name) + 4}.2f}" for t, (_, name) in zip(seconds, STAGES))
-              + f"{total / km:>8.2f}{total / base[4]:>10.2f}")
+              f"{total / base[4]:>10.2f}{cpu:>8.2f}{cpu / base[5]:>10.2f}"
+              + "".join(f"{t:>{len(name) + 4}.2f}" for t, (_, name) in zip(seconds, STAGES)) + f"{total / km:>8.2f}")
     print("\nseconds per km of each stage")
     print(f"{'km':>5}" + "".join(f"{name:>{len(name) + 4}}" for _, name in STAGES))
-    for km, _points, _optimum, _fixes, _total, seconds in rows:
+    for km, _points, _optimum, _fixes, _total, _cpu, seconds in rows:
         print(f"{km:>5g}" + "".join(f"{t / km:>{len(name) + 4}.3f}" for t, (_, name) in zip(seconds, STAGES)))
 
 
