@@ -207,8 +207,9 @@ def test_plan_and_study_end_on_signals_at_many_random_instants(tmp_path, subreap
     run_trials(lambda i, s, d: study_trial(tmp_path, partial_study, i, s, d), trial_delays(25, 40, study_s))
 
 
-def test_sighup_ends_a_plan_like_sigint(tmp_path, subreaper):
-    assert plan_trial(tmp_path, 0, signal.SIGHUP, 3.0) is None
+def test_sighup_ends_a_plan_like_sigint(tmp_path, subreaper, plan_s):
+    # half-way through a plan, as long as it takes on this machine (a fixed delay outlives a fast one)
+    assert plan_trial(tmp_path, 0, signal.SIGHUP, 0.5 * plan_s) is None
 
 
 def test_a_study_killed_with_sigkill_leaves_no_worker_running(tmp_path, subreaper):

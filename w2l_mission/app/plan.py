@@ -97,9 +97,11 @@ def plan_mission(request: PlanRequest, *, note: Callable[[str], None] | None = N
     finally:
         if progress is not None:
             progress(None, 0, 0)
-    # the belief's prediction and the online runs are still flying: the files that do not need them are
-    # written meanwhile (`_write_plan_files`)
+    # the belief's prediction and the online runs flew beside the certification and the comparison (compiled,
+    # GIL-free); they are waited for before the files, whose drawing holds the GIL: beside it, a run coming back
+    # from compiled code waits for the interpreter's switch interval at every step, and the overlap is lost
     try:
+        result.finish()
         plan, route = mission_plan(scenario, result.schedule, result.chosen.risk.cumulative_risk, result.auv)
         has_review = request.review != "none" and result.record is not None
         written = _write_plan_files(outputs, result, plan, route, has_review, began)
@@ -123,7 +125,6 @@ def _write_plan_files(outputs: OutputSet, result: PlanResult, plan, route, has_r
         if has_review:
             written["review"] = "review.rrd"
             _write_review(folder / "review.rrd", result, outputs.target)
-        result.finish()   # the report gives the runs still in flight
         written["report_json"], written["report_md"] = "report.json", "report.md"
         result.timings_s["total_s"] = time.perf_counter() - began
         write_report(result, plan, folder, written, target=outputs.target)

@@ -382,10 +382,11 @@ def start_plan(scenario, *, planner: str = "cc-pomcp", seed: int = 0, runs: int 
     `online_runs` seeded runs of an online planner on the vehicle say what it would do with the planner on
     board (`online_summary`): the fixed schedule is what a vehicle without one flies.
 
-    Those runs and the belief's prediction (`belief_prediction`) fly on threads of their own from the moment
-    their model (and schedule) exist, beside the rest of the plan, and are still in flight when this returns:
-    `PlanResult.finish()` waits for them (a caller can write the files that do not need them meanwhile), or
-    `abandon()` gives them up. Every run seeds its own stream: the figures are the same either way.
+    Those runs and the belief's prediction (`belief_prediction`) fly on threads of their own from the end of
+    the nominal run, beside the certification and the comparison, and are still in flight when this returns:
+    `PlanResult.finish()` waits for them, or `abandon()` gives them up. Every run seeds its own stream: the
+    figures are the same either way. Wait for them before work that holds the GIL (drawing the PNGs): beside
+    it, a run coming back from compiled code waits for the interpreter's switch interval at every step.
 
     `progress(stage, done, total)` is called as the work advances (for a progress bar).
     """
