@@ -155,8 +155,8 @@ def chart_table(repeat: int) -> None:
               f"{cpu / rows[0][5]:>9.2f}" + "".join(f"{timings.get(key, 0.0):>{len(label) + 4}.2f}"
                                                     for key, label in stages) + f"{total / km:>8.2f}")
     print("(cpu s: the process's CPU seconds over the job, every thread, which another job's load on the cores "
-          "changes less than the wall time; the prediction and the online runs fly beside the certification, the "
-          "comparison and the files: their columns overlap the others)")
+          "changes less than the wall time; the prediction and the online runs fly beside each other, the "
+          "certification and the comparison: their columns overlap the others)")
 
 
 def _cpu_timed(function, *args):
