@@ -8,7 +8,8 @@ Per mission: the optimal fixed schedule for the budget (`w2l plan --planner opti
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
 vehicle (`plan.pipeline.online_summary`, the runs `w2l plan --online-runs` makes, its budget allocated by that
 optimum where the parameters ask for it: `--set r_fail=0.0 budget_allocation=reference`), and the optimal
-schedule flown on the same vehicles (its surfacings include those the arrival forces, as the online runs' do),
+schedule flown on the same vehicles (its surfacings include those the arrival forces, as the online runs' do)
+and the re-planning baseline from it (`plan.replan`),
 with 95 % intervals: the failure rate by Clopper-Pearson, the surfacings a run by the normal approximation. The
 run seeds derive from --seed through the plan's own stream, so they are not the seeds any tuning used (tuning
 used 10000 + i).
@@ -27,6 +28,7 @@ from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, find_optimum
 from w2l_mission.plan.pipeline import (
     ONLINE_STREAM, RISK_STREAM, derived_seed, mean_ci95, online_summary, seeded_runs,
 )
+from w2l_mission.plan.replan import ReplanPolicy
 from w2l_mission.plan.schedule import clopper_pearson
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.policies import SchedulePolicy
@@ -69,8 +71,20 @@ def one_mission(name: str, runs: int, seed: int, overrides: dict, navigation: di
     first = derived_seed(seed, ONLINE_STREAM)
     flown = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner="cc-pomcp",
                         policy=lambda: SchedulePolicy(optimum.schedule))
+    # and the re-planning baseline (plan.replan) from it, on the same vehicles
+    replanned = seeded_runs(auv, params, stream_seed=first, runs=runs, max_steps=max_steps, planner="cc-pomcp",
+                            policy=lambda: ReplanPolicy(optimum.legs, optimum.schedule, float(params.search.c_hat)))
     return {"mission": scenario.name, "c_hat": float(params.search.c_hat), "optimum": optimum, "online": online,
-            "online_s": online_s, "flown": flown}
+            "online_s": online_s, "flown": flown, "replan": replanned}
+
+
+def flown_cells(records) -> str:
+    """The surfacings a run and the failures of `records`, with their 95 % intervals, as two table cells."""
+    mean, half = mean_ci95([r.localizations for r in records])
+    failed = sum(r.outcome == "failed" for r in records)
+    lo, hi = clopper_pearson(failed, len(records))
+    return (f"{mean:.2f} [{mean - half:.2f}, {mean + half:.2f}] | {100 * failed / len(records):.1f} % "
+            f"[{100 * lo:.1f}, {100 * hi:.1f}]")
 
 
 def main() -> None:
@@ -92,22 +106,19 @@ def main() -> None:
     print(f"CPU: {cpu_name()}; {args.runs} online runs per mission, seed {args.seed}, changed: {overrides or 'none'}, "
           f"navigation: {navigation or 'as the mission'}")
     print("| mission | c_hat | optimal fixed: planned fixes | certified P(failure) [95 %] | flown: surfacings [95 %] "
-          "| flown: failures [95 %] | online CC-POMCP: surfacings [95 %] | its failures [95 %] | online - flown |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| flown: failures [95 %] | re-planned: surfacings [95 %] | re-planned: failures [95 %] "
+          "| online CC-POMCP: surfacings [95 %] | its failures [95 %] | online - flown |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.missions:
         row = one_mission(name, args.runs, args.seed, overrides, navigation)
         opt, onl = row["optimum"], row["online"]
         o_risk = opt.certified.risk
         lo, hi = onl.p_fail_ci95
         f_lo, f_hi = onl.fixes_ci95
-        flown = row["flown"]
-        s_mean, s_half = mean_ci95([r.localizations for r in flown])
-        s_fail = sum(r.outcome == "failed" for r in flown)
-        s_lo, s_hi = clopper_pearson(s_fail, len(flown))
+        s_mean = mean_ci95([r.localizations for r in row["flown"]])[0]
         print(f"| {row['mission']} | {100 * row['c_hat']:g} % | {opt.fixes} | {100 * o_risk.p_fail:.1f} % "
-              f"[{100 * o_risk.p_fail_ci95[0]:.1f}, {100 * o_risk.p_fail_ci95[1]:.1f}] | {s_mean:.2f} "
-              f"[{s_mean - s_half:.2f}, {s_mean + s_half:.2f}] | {100 * s_fail / len(flown):.1f} % "
-              f"[{100 * s_lo:.1f}, {100 * s_hi:.1f}] | {onl.fixes_mean:.2f} "
+              f"[{100 * o_risk.p_fail_ci95[0]:.1f}, {100 * o_risk.p_fail_ci95[1]:.1f}] | {flown_cells(row['flown'])} "
+              f"| {flown_cells(row['replan'])} | {onl.fixes_mean:.2f} "
               f"[{f_lo:.2f}, {f_hi:.2f}] | {100 * onl.p_fail:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
               f"{onl.fixes_mean - s_mean:+.2f} |", flush=True)
 
