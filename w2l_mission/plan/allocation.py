@@ -22,7 +22,7 @@ from w2l_mission.solver.planner import OnlinePlanner
 
 class ReferenceAllocation:
     """The look-ahead's share of the budget by the optimal fixed schedule from the vehicle's last fix (a
-    `solver.planner.BudgetShare`), for one run: after every fix, the DP over the leg risks is solved again from
+    `solver.planner.Reference`), for one run: after every fix, the DP over the leg risks is solved again from
     the fix's decision point with the budget that is left (open-loop feedback), and its schedule's risk profile
     is the allocation until the next fix."""
 

@@ -31,21 +31,27 @@ def _scenario(env: str):
     return scenario
 
 
-def execute(task: Task) -> dict:
-    """Run one task (top-level so that process pools and Dask can ship it by reference)."""
-    from w2l_mission.sim.run import run_scenario
-
-    began = time.perf_counter()
+def run_task(task: Task, keep_particles: bool = False):
+    """The RunRecord of one task: a fixed schedule's row or a CC-POMCP allocating its budget by one flies the
+    environment's planned schedule (`study.schedules`), any other configuration its planner."""
+    scenario = _scenario(task.env)
     if task.config in SCHEDULE_CONFIGS:
         from w2l_mission.study.schedules import run_schedule
 
-        record = run_schedule(task, _scenario(task.env))
-    elif allocates_budget(task.planner, task.params):
+        return run_schedule(task, scenario, keep_particles=keep_particles)
+    if allocates_budget(task.planner, task.params):
         from w2l_mission.study.schedules import run_allocated
 
-        record = run_allocated(task, _scenario(task.env))
-    else:
-        record = run_scenario(_scenario(task.env), task.planner, seed=task.seed, params=task.params)
+        return run_allocated(task, scenario, keep_particles=keep_particles)
+    from w2l_mission.sim.run import run_scenario
+
+    return run_scenario(scenario, task.planner, seed=task.seed, params=task.params, keep_particles=keep_particles)
+
+
+def execute(task: Task) -> dict:
+    """Run one task (top-level so that process pools and Dask can ship it by reference)."""
+    began = time.perf_counter()
+    record = run_task(task)
     return record_summary(record, env=task.env, config=task.config, run=task.run,
                           wall_s=time.perf_counter() - began)
 

@@ -14,10 +14,11 @@ from pathlib import Path
 
 from w2l_mission.errors import check_whole, input_error
 from w2l_mission.outputs import OutputSet
-from w2l_mission.params import allocates_budget
 from w2l_mission.signals import Interrupted
 from w2l_mission.sim import metrics as met
-from w2l_mission.study.executors import _run_dask, _run_pool, _run_serial, _scenario, connect_dask, default_jobs
+from w2l_mission.study.executors import (
+    _run_dask, _run_pool, _run_serial, _scenario, connect_dask, default_jobs, run_task,
+)
 from w2l_mission.study.spec import (
     SCHEDULE_CONFIGS, StudySpec, Task, make_tasks, schedule_seed, study_config, study_params, task_seed,
 )
@@ -207,8 +208,6 @@ class _Session:
 
 def replay(outdir: str | Path, env: str, config: str, run: int, keep_particles: bool = False):
     """Re-run one run of a study folder (by its definition in study.json): the full RunRecord."""
-    from w2l_mission.sim.run import run_scenario
-
     spec = spec_from_manifest(outdir)
     if spec is None:
         raise input_error(outdir, None, f"no study here ({MANIFEST_NAME} is missing)")
@@ -220,13 +219,4 @@ def replay(outdir: str | Path, env: str, config: str, run: int, keep_particles: 
     seed = task_seed(spec.seed, env, config, run)
     task = Task(env, config, run, seed, study_config(config).planner, params[(env, config)],
                 schedule_seed(spec.seed, env))
-    if config in SCHEDULE_CONFIGS:
-        from w2l_mission.study.schedules import run_schedule
-
-        return run_schedule(task, scenario, keep_particles=keep_particles)
-    if allocates_budget(task.planner, task.params):
-        from w2l_mission.study.schedules import run_allocated
-
-        return run_allocated(task, scenario, keep_particles=keep_particles)
-    return run_scenario(scenario, study_config(config).planner, seed=seed, params=params[(env, config)],
-                        keep_particles=keep_particles)
+    return run_task(task, keep_particles=keep_particles)
