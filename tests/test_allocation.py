@@ -9,9 +9,11 @@ import pytest
 from test_optimal import metric_channel  # noqa: F401  (a module fixture: the 700 m metric channel)
 from w2l_mission.params import default_params
 from w2l_mission.plan.allocation import ReferenceAllocation, allocated_planners, remaining_risk, schedule_from
-from w2l_mission.plan.optimal import estimated_success, leg_risks, optimal_schedules
+from w2l_mission.plan.optimal import LegRisks, Optimum, estimated_success, leg_risks, optimal_schedules
+from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.layout import FIXED, LOCALIZE, MOVE
 from w2l_mission.problems.auv.policies import VehicleView
+from w2l_mission.scenario import builtin_scenario
 from w2l_mission.solver.interface import Decision, Outcome
 from w2l_mission.solver.planner import OnlinePlanner, guided
 from w2l_mission.solver.search import seed_numba
@@ -43,6 +45,39 @@ def test_the_profile_from_the_start_sums_to_the_dps_estimate_of_its_schedule(cha
     legs_sum = sum(legs.risk[a, b] for a, b in zip([0, *schedule], [*schedule, legs.risk.shape[0] - 1]))
     assert remaining[0] == pytest.approx(legs_sum, abs=1e-9)
     assert remaining[0] == pytest.approx(1.0 - estimated_success(legs, schedule), abs=0.2 * remaining[0])
+
+
+def test_the_profile_does_not_count_a_surfacing_its_leg_does_not_make():
+    """r(start -> p) counts a surfacing at p; inside a no-surface zone that is certain to fail, yet a leg that
+    crosses the zone without surfacing takes only what it fails before its end: the profile is the least leg
+    risk from p to the leg's end, not 1 before the zone."""
+    risk = np.full((5, 5), np.nan)
+    risk[0, 1:] = [0.01, 1.0, 1.0, 0.05]      # points 2 and 3 in a zone
+    remaining = remaining_risk(LegRisks(risk=risk, candidates=[1, 2, 3], runs=100, seed=0), 0, [])
+    assert remaining == pytest.approx([0.05, 0.04, 0.0, 0.0, 0.0])
+
+
+def test_the_reference_counts_risk_on_the_searchs_own_model():
+    """On the paper's grid the search spreads the position as its filter does, so the reference that allocates
+    its budget re-plans on leg passes flown on that model (`search_sim_step`): on the same draws they are at
+    least as risky as the simulator's, and riskier somewhere. In the metric model the two are one step."""
+    scenario = builtin_scenario("training")
+    auv = build_auv_model(scenario, default_params("cc-pomcp"))
+    assert auv.search_sim_step is not auv.sim_step
+    n = auv.n_points
+    plain = leg_risks(scenario, auv, n, runs=400, seed=3)
+    spread = leg_risks(scenario, auv, n, runs=400, seed=3, step=auv.search_sim_step)
+    last = n - 1
+    assert spread.risk[0, last] > plain.risk[0, last]
+    assert np.nanmean(spread.risk[spread.candidates, last]) > np.nanmean(plain.risk[plain.candidates, last])
+    metric = build_auv_model(builtin_scenario("stt"), default_params("cc-pomcp"))
+    assert metric.search_sim_step is metric.sim_step
+    # an optimum flies those passes once, when a reference first asks for them
+    asked = []
+    optimum = Optimum(schedule=None, certified=None, curve=[], legs=plain,
+                      search_passes=lambda: asked.append(1) or spread)
+    assert optimum.reference_legs is spread and optimum.reference_legs is spread and asked == [1]
+    assert Optimum(schedule=None, certified=None, curve=[], legs=plain).reference_legs is plain
 
 
 def test_after_a_fix_the_reference_is_solved_again_from_there_with_the_budget_left(channel_legs):
@@ -108,7 +143,7 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
     class _Optimum:
         schedule = [3]
 
-    _Optimum.legs = legs
+    _Optimum.legs = _Optimum.reference_legs = legs
     asked = default_params("cc-pomcp").with_changes(budget_allocation="reference")
     assert allocated_planners(auv, "cc-pomcp", asked, _Optimum()) is not None
     made = allocated_planners(auv, "cc-pomcp", asked, _Optimum())()
@@ -137,6 +172,18 @@ def test_the_reference_decides_unless_the_search_shows_better_within_its_budget(
     assert (noisy.action, noisy.a_lo, noisy.a_hi, noisy.p_lo, noisy.mixed) == (LOCALIZE, LOCALIZE, LOCALIZE, 1.0, False)
     # better on value but over the look-ahead's budget: the reference's
     assert guided(_searched(MOVE, [0.0, -3.0], [0.06, 0.0], [0.1, 0.1], lam=1.0), LOCALIZE, 1.0, 0.05).action == LOCALIZE
+
+
+def test_the_reference_is_not_played_where_the_search_finds_it_over_the_look_aheads_budget():
+    """The constraint before the reference: where the search's own estimate puts the reference's action over the
+    look-ahead's budget and its own choice is cheaper, the search's choice stands, even inside the noise."""
+    over = _searched(LOCALIZE, [0.0, -3.0], [0.07, 0.03], [2.0, 2.0])
+    assert guided(over, MOVE, 1.0, 0.05) is over
+    # within the budget, the same noisy lead for the fix is not enough: the reference's move is played
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.04, 0.03], [2.0, 2.0]), MOVE, 1.0, 0.05).action == MOVE
+    # over the budget but no cheaper than the reference's action: nothing to gain, the reference decides
+    dear = guided(_searched(MOVE, [0.0, -3.0], [0.09, 0.08], [2.0, 2.0]), LOCALIZE, 1.0, 0.05)
+    assert dear.action == LOCALIZE
 
 
 def test_w2l_run_refuses_an_allocated_cc_pomcp_in_one_line(capsys):

@@ -51,6 +51,7 @@ class DriftLineModel:
 
     # the compiled functions (numba's dispatchers bind as methods: kept static)
     sim_step = staticmethod(drift_sim_step)
+    search_sim_step = sim_step   # its search plans on the simulator's own step
     legal = staticmethod(drift_legal)
     progress = staticmethod(drift_progress)
 

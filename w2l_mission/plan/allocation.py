@@ -69,17 +69,21 @@ def schedule_from(legs: LegRisks, fixed_at: int, budget: float) -> list[int]:
 def remaining_risk(legs: LegRisks, fixed_at: int, schedule: list[int]) -> np.ndarray:
     """`remaining[p]`: the probability that `schedule`, flown from a fix at `fixed_at`, fails after decision
     point p (the leg risks' increments along its legs summed), non-increasing, 0 at the last point and before
-    `fixed_at` equal to its value there."""
+    `fixed_at` equal to its value there.
+
+    Along a leg the risk taken by p is the least leg risk from p to the leg's end: r(start -> p) also counts a
+    surfacing at p, which the leg does not make, and that is certain to fail inside a no-surface zone; the
+    risk of failing before p, which the leg does take, is at most every r(start -> q) with q >= p, and the leg's
+    end is r(start -> end) itself."""
     risk = legs.risk
     n = risk.shape[0]
     hazard = np.zeros(n)
     for start, end in zip([fixed_at, *schedule], [*schedule, n - 1]):
-        before = 0.0
-        for p in range(start + 1, end + 1):
-            value = risk[start, p]
-            value = before if not np.isfinite(value) else max(before, float(value))
-            hazard[p] += value - before
-            before = value
+        along = risk[start, start + 1:end + 1]
+        along = np.where(np.isfinite(along), along, np.inf)
+        taken = np.minimum.accumulate(along[::-1])[::-1]
+        taken = np.where(np.isfinite(taken), taken, 0.0)
+        hazard[start + 1:end + 1] += np.diff(taken, prepend=0.0)
     # remaining[p] = the hazards of the points after p
     return np.concatenate([np.cumsum(hazard[::-1])[::-1][1:], [0.0]])
 
@@ -90,5 +94,5 @@ def allocated_planners(auv, planner: str, params, optimum: Optimum | None):
     no reference schedule."""
     if not allocates_budget(planner, params) or optimum is None:
         return None
-    legs = optimum.legs
+    legs = optimum.reference_legs
     return lambda: OnlinePlanner(auv.problem(), params, reference=ReferenceAllocation(legs))

@@ -24,7 +24,9 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
@@ -234,9 +236,9 @@ def fix_candidates(scenario, auv, n_points: int) -> list[int]:
 
 
 def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, max_steps: int = 0,
-              threads: int = 0, saturation: float = 1.0) -> LegRisks:
+              threads: int = 0, saturation: float = 1.0, step=None) -> LegRisks:
     """One compiled pass of `runs` executions from the start and from a fix at every candidate, on `threads`
-    threads (0: one per core, at most 8).
+    threads (0: one per core, at most 8), flying the model's `sim_step` (or `step`, `search_sim_step`).
 
     With `saturation` < 1, a pass from i goes only as far as a point e where the share of its executions that
     failed before reaching e is at least `saturation`: first `FIRST_WINDOW` points past i, the window widened
@@ -249,7 +251,7 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
     the passes grow with the route, not with its square."""
     candidates = fix_candidates(scenario, auv, n_points)
     max_steps = step_limit(n_points, max_steps)
-    simulator = simulator_of(auv)
+    simulator = simulator_of(auv, step)
     risk = np.full((n_points, n_points), np.nan)
     last = int(n_points) - 1
     reach: dict[int, int] = {}
@@ -417,6 +419,19 @@ class Optimum:
     curve: list[dict]                   # per k: the DP's schedule, its estimated P, and the verified P where run
     legs: LegRisks = field(repr=False)
     tried: list[dict] = field(default_factory=list)   # the k tried, in order, with their verdicts
+    # the leg passes on the search's own model (`search_sim_step`) where it is not the simulator's, to fly
+    search_passes: Callable[[], LegRisks] | None = field(default=None, repr=False, compare=False)
+    _flown: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def reference_legs(self) -> LegRisks:
+        """The leg risks a reference for the search's budget re-plans on, counted as the search counts risk:
+        `legs`, or the passes on the search's own model (flown once, when first asked for)."""
+        if self.search_passes is None:
+            return self.legs
+        if "legs" not in self._flown:
+            self._flown["legs"] = self.search_passes()
+        return self._flown["legs"]
 
     @property
     def fixes(self) -> int | None:
@@ -506,6 +521,10 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
     budget = c_hat if math.isfinite(c_hat) else FAILURE_THRESHOLD   # the reference of a planner without a budget
     saturation = min(1.0, LEG_SATURATION * budget)
     legs = leg_risks(scenario, auv, n_points, runs=leg_runs, seed=seed, max_steps=max_steps, saturation=saturation)
+    # the same passes on the search's own model, where it differs, flown only for a reference that allocates
+    search_passes = None if auv.search_sim_step is auv.sim_step else partial(
+        leg_risks, scenario, auv, n_points, runs=leg_runs, seed=seed, max_steps=max_steps, saturation=saturation,
+        step=auv.search_sim_step)
     # the search and the curve reach at most MAX_TRIES - 1 + CURVE_EXTRA fixes past the DP's first k within
     dp = optimal_schedules(legs, budget=budget, beyond=MAX_TRIES + CURVE_EXTRA)
     verified: dict[int, tuple[list[int], Certified]] = {}
@@ -528,7 +547,8 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
     chosen = _fewest_within(dp, budget, attempt, tried)
     curve = _tradeoff_curve(dp, chosen, tried, verified, verify, saturation)
     return Optimum(schedule=None if chosen is None else verified[chosen][0],
-                   certified=None if chosen is None else verified[chosen][1], curve=curve, legs=legs, tried=tried)
+                   certified=None if chosen is None else verified[chosen][1], curve=curve, legs=legs, tried=tried,
+                   search_passes=search_passes)
 
 
 def _fewest_within(dp, budget: float, attempt, tried: list) -> int | None:

@@ -121,10 +121,10 @@ def _simulate_fixed_policy(simulator, starts, schedule, policy, tracks):
 _simulate = entry_point(_simulate_fixed_policy, _SIMULATE_SIG)
 
 
-def simulator_of(auv) -> tuple:
+def simulator_of(auv, step=None) -> tuple:
     """What the schedule's simulators fly of a built AUV model (`solver.interface.SIMULATOR_T`), the functions
-    as first-class values."""
-    return (first_class(auv.sim_step, SIM_STEP_SIG), first_class(auv.legal, LEGAL_SIG),
+    as first-class values: its `sim_step`, or `step` (one of the same signature, e.g. `search_sim_step`)."""
+    return (first_class(auv.sim_step if step is None else step, SIM_STEP_SIG), first_class(auv.legal, LEGAL_SIG),
             first_class(auv.progress, PROGRESS_SIG), auv.mi, auv.mf)
 
 

@@ -78,13 +78,17 @@ class Reference(Protocol):
 
 
 def guided(decision: Decision, reference_action: int, nu: float, c_hat: float) -> Decision:
-    """The search's decision where it agrees with the reference or shows its own action better by more than
-    nu standard errors of both estimates (of Q_R - lambda Q_C) within the look-ahead's budget; else the
-    reference's action, played outright. Where the search cannot tell its choice from the reference's, the
-    reference, which sees the whole mission, decides (safe policy improvement over a baseline)."""
+    """The search's decision where it agrees with the reference, where its own estimate puts the reference's
+    action over the look-ahead's budget `c_hat` and its choice is cheaper (the constraint comes first), or
+    where it shows its own action better by more than nu standard errors of both estimates (of Q_R - lambda
+    Q_C) within that budget; else the reference's action, played outright. Where the search cannot tell its
+    choice from the reference's, the reference, which sees the whole mission, decides (safe policy
+    improvement over a baseline)."""
     a, ref = decision.action, int(reference_action)
     if a == ref or decision.root_qr.shape[0] <= max(a, ref) or decision.root_n[ref] == 0:
         return decision
+    if decision.root_qc[ref] > c_hat and decision.root_qc[a] < decision.root_qc[ref]:
+        return decision   # the constraint first: the reference's action would overspend the look-ahead's share
     value = decision.root_qr - decision.lam * decision.root_qc
     margin = nu * (decision.root_se[a] + decision.root_se[ref])
     if value[a] > value[ref] + margin and decision.root_qc[a] <= c_hat:

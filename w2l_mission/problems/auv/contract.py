@@ -65,6 +65,13 @@ class AuvModel(Protocol):
         The schedule's Monte-Carlo and the optimal schedule's passes fly it."""
 
     @property
+    def search_sim_step(self):
+        """`sim_step` as the search's own model (`problem().step`) moves the state, where the two differ (the
+        paper-grid search spreads the position as its particle filter does); else `sim_step` itself. The
+        reference that allocates CC-POMCP's budget flies it (`plan.allocation`), so that its risks are counted
+        as the search's Q_C, and the belief's charge to the budget, count them."""
+
+    @property
     def legal(self):
         """The compiled legal-action mask, `solver.interface.LEGAL_SIG`: (state, mi, mf) -> int64 bitmask, bit
         `a` set where action `a` is allowed, never 0 on an active state."""

@@ -265,6 +265,13 @@ def auv_sim_step(state, action, mi, mf):
     return sampled_transition(state, action, mi, mf)
 
 
+@njit(SIM_STEP_SIG, cache=True, nogil=True)
+def auv_spread_sim_step(state, action, mi, mf):
+    """`auv_spread_step` with the failure cause: the optimal schedule's passes on the search's own model, for
+    the reference that allocates CC-POMCP's budget (`plan.allocation`)."""
+    return drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
+
+
 @njit(PROGRESS_SIG, cache=True, nogil=True)
 def auv_progress(state, mi, mf):
     """The waypoint index of the dead-reckoned cell (-1 off the path)."""

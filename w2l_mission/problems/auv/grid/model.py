@@ -12,7 +12,7 @@ from w2l_mission.errors import input_error
 from w2l_mission.geo.path import path_length_m, route_indices
 from w2l_mission.problems.auv.grid.kernels import (
     MF_FILTER_SPREAD, MF_GPS_SIGMA, MF_P_OK, MI_HEADER, STATE_DIM, auv_legal, auv_progress, auv_rollout,
-    auv_sim_step, auv_spread_rollout, auv_spread_step, auv_step, cell_direction, initial_state, move_available,
+    auv_sim_step, auv_spread_rollout, auv_spread_sim_step, auv_spread_step, auv_step, cell_direction, initial_state, move_available,
     true_step,
 )
 from w2l_mission.problems.auv.layout import ACTIVE, DC, DR, FIXED, HORIZON_ACTIONS, N_ACTIONS, STATUS, TC, TR
@@ -94,6 +94,10 @@ class GridModel:
     @property
     def sim_step(self):
         return auv_sim_step
+
+    @property
+    def search_sim_step(self):
+        return auv_spread_sim_step if self.mf[MF_FILTER_SPREAD] > 0.0 else auv_sim_step
 
     @property
     def progress(self):

@@ -85,6 +85,9 @@ class MetricModel:
     def sim_step(self):
         return metric_sim_step
 
+    # the search's model is the simulator's: the metric filter adds no noise of its own
+    search_sim_step = sim_step
+
     @property
     def progress(self):
         return metric_progress
