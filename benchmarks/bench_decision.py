@@ -2,8 +2,8 @@
 
     python benchmarks/bench_decision.py [--mission stt] [--runs 2] [--repeat 3]
 
-The mission's own CC-POMCP (`w2l plan`'s online planner: the metric model, 1000 particles, 2000 simulations)
-runs `--runs` seeded runs; a decision's time is what the run records for it (root particles + search +
+The mission's own CC-POMCP (`w2l plan`'s online planner: the metric model, 1000 particles, 2000 simulations,
+its budget allocated by the mission's optimal fixed schedule, planned first) runs `--runs` seeded runs; a decision's time is what the run records for it (root particles + search +
 policy), and the CPU time of its thread. Beside it, the generative floor of ENV-TRAINING's paper-grid model (`_common.generative_floor`: 2000 x
 8 model steps, no tree). The ratio of the two is the number to compare between versions of the search, since
 absolute times differ 2x between machines; `--repeat` measures both that many times, one after the other,
@@ -25,29 +25,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import cpu_name, generative_floor  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 
-def decision_times(auv, params, runs: int, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every decision's planning time over `runs` seeded online runs, in ms: the wall time the run records
-    (root particles + search + policy) and the CPU time of the search's own thread, which a neighbour's load
-    on a shared machine stretches less (a descheduled thread's CPU clock stops)."""
-    from w2l_mission.sim import run
+def decision_times(auv, params, make_policy, runs: int, max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every decision's planning time over `runs` seeded online runs of `make_policy()`, in ms: the wall time
+    the run records (root particles + search + policy) and the CPU time of the search's own thread, which a
+    neighbour's load on a shared machine stretches less (a descheduled thread's CPU clock stops)."""
+    from w2l_mission.sim.run import run_model
 
-    cpu = []
+    cpu, wall = [], []
+    for seed in range(runs):
+        policy = make_policy()
+        decide = policy.decide
 
-    class Timed(run.OnlinePlanner):
-        def decide(self, *args, **kwargs):
+        def timed(*args, decide=decide, **kwargs):
             began = time.thread_time()
-            decision = super().decide(*args, **kwargs)
+            decision = decide(*args, **kwargs)
             cpu.append(time.thread_time() - began)
             return decision
 
-    wall = []
-    planner, run.OnlinePlanner = run.OnlinePlanner, Timed
-    try:
-        for seed in range(runs):
-            wall.extend(run.run_model(auv, planner="cc-pomcp", params=params, seed=seed,
-                                      max_steps=max_steps).planning_time_s)
-    finally:
-        run.OnlinePlanner = planner
+        policy.decide = timed
+        wall.extend(run_model(auv, planner="cc-pomcp", params=params, seed=seed, max_steps=max_steps,
+                              policy=policy).planning_time_s)
     return np.array(wall) * 1000.0, np.array(cpu) * 1000.0
 
 
@@ -58,17 +55,20 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="measurements of decision and floor (default 3)")
     args = parser.parse_args()
 
-    from w2l_mission.problems.auv import build_auv_model
+    from w2l_mission.plan.allocation import allocated_planners, mission_optimum
     from w2l_mission.scenario import builtin_scenario, load_scenario, resolve_mission
     from w2l_mission.sim.configs import scenario_params
     from w2l_mission.sim.run import default_max_steps, run_model
+    from w2l_mission.solver.planner import OnlinePlanner
 
     scenario = load_scenario(resolve_mission(args.mission))
     _config, params = scenario_params(scenario, "cc-pomcp")
-    auv = build_auv_model(scenario, params)
+    auv, optimum = mission_optimum(scenario, params, 0)     # the reference the budget is allocated by
+    make_policy = (allocated_planners(auv, "cc-pomcp", params, optimum)
+                   or (lambda: OnlinePlanner(auv.problem(), params)))
     max_steps = default_max_steps(auv.n_points, scenario.model)
     training = builtin_scenario("training")
-    run_model(auv, planner="cc-pomcp", params=params, seed=0, max_steps=2)   # compile (or load) before timing
+    run_model(auv, planner="cc-pomcp", params=params, seed=0, max_steps=2, policy=make_policy())   # compile first
 
     print(f"CC-POMCP decision on {scenario.name} ({auv.kind} model, {params.belief.particles} particles, "
           f"{params.search.simulations} simulations); {cpu_name()}, Python {platform.python_version()}")
@@ -76,7 +76,7 @@ def main() -> int:
           f"{'cpu/floor':>9}")
     walls, cpus = [], []
     for i in range(args.repeat):
-        wall, cpu = decision_times(auv, params, args.runs, max_steps)
+        wall, cpu = decision_times(auv, params, make_policy, args.runs, max_steps)
         floor = generative_floor(training)
         walls.append(float(np.median(wall)) / floor)
         cpus.append(float(np.median(cpu)) / floor)

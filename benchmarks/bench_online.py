@@ -7,7 +7,7 @@
 Per mission: the optimal fixed schedule for the budget (`w2l plan --planner optimal`: the DP's schedule refined
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
 vehicle (`plan.pipeline.online_summary`, the runs `w2l plan --online-runs` makes, its budget allocated by that
-optimum where the parameters ask for it: `--set r_fail=0.0 budget_allocation=reference`), and the optimal
+optimum unless the parameters say otherwise: `--set r_fail=-200 budget_allocation=whole` is `cc-pomcp-priced`), and the optimal
 schedule flown on the same vehicles (its surfacings include those the arrival forces, as the online runs' do)
 and the re-planning baseline from it (`plan.replan`),
 with 95 % intervals: the failure rate by Clopper-Pearson, the surfacings a run by the normal approximation. The

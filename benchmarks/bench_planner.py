@@ -37,10 +37,13 @@ STARTUP_SNIPPET = """
 import time
 t0 = time.perf_counter()
 from w2l_mission.scenario import builtin_scenario
+from w2l_mission.params import default_params
 from w2l_mission.sim.run import run_once
 scenario = builtin_scenario({mission!r})
 t1 = time.perf_counter()
-run_once(scenario.grid.classes, scenario.path, scenario.direction, planner="cc-pomcp", seed=0, max_steps=1)
+whole = default_params("cc-pomcp").with_changes(budget_allocation="whole")   # a first decision needs no reference
+run_once(scenario.grid.classes, scenario.path, scenario.direction, planner="cc-pomcp", params=whole, seed=0,
+         max_steps=1)
 t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
@@ -66,7 +69,7 @@ def main() -> int:
 
     from w2l_mission.scenario import builtin_scenario
     from w2l_mission.sim.configs import scenario_params
-    from w2l_mission.sim.run import run_scenario
+    from w2l_mission.plan.allocation import run_planner
 
     scenario = builtin_scenario(args.mission)
     path = scenario.path
@@ -74,7 +77,7 @@ def main() -> int:
     # warm up: compile (or load) everything before timing
     for name in configs:
         config, params = scenario_params(scenario, name)
-        run_scenario(scenario, config.planner, seed=0, params=params, max_steps=2)
+        run_planner(scenario, config.planner, params, seed=0, max_steps=2)
     floor = generative_floor(scenario)
 
     print(f"w2l-mission planner benchmark: {scenario.name}, {scenario.grid.height}x{scenario.grid.width} grid, "
@@ -90,7 +93,7 @@ def main() -> int:
         seed = 0
         while seed < args.runs or len(times) < 50:
             began = time.perf_counter()
-            rec = run_scenario(scenario, config.planner, seed=seed, params=params)
+            rec = run_planner(scenario, config.planner, params, seed=seed)
             run_walls.append(time.perf_counter() - began)
             times.extend(rec.planning_time_s)
             outcomes.append(rec.outcome[0])

@@ -85,11 +85,11 @@ def parse_config(spec: str):
 
 def _one(job):
     env, label, planner, params, seed, per_step = job
-    from w2l_mission.sim.run import run_scenario
+    from w2l_mission.plan.allocation import run_planner
 
     sc = _scenario(env)
     t0 = time.perf_counter()
-    rec = run_scenario(sc, planner, seed=seed, params=params)
+    rec = run_planner(sc, planner, params, seed=seed)
     wall = time.perf_counter() - t0
     out = dict(env=env, label=label, seed=seed, failed=rec.outcome == "failed", timeout=rec.outcome == "timeout",
                ccp=rec.cumulative_collision_pct, loc=rec.localizations, steps=rec.steps,

@@ -144,11 +144,12 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
         schedule = [3]
 
     _Optimum.legs = _Optimum.reference_legs = legs
-    asked = default_params("cc-pomcp").with_changes(budget_allocation="reference")
-    assert allocated_planners(auv, "cc-pomcp", asked, _Optimum()) is not None
+    asked = default_params("cc-pomcp")    # the product's default allocates
+    assert asked.search.budget_allocation == "reference" and asked.rewards.r_fail == 0.0
     made = allocated_planners(auv, "cc-pomcp", asked, _Optimum())()
     assert isinstance(made.reference, ReferenceAllocation)
-    assert allocated_planners(auv, "cc-pomcp", default_params("cc-pomcp"), _Optimum()) is None   # "whole"
+    whole = asked.with_changes(budget_allocation="whole")
+    assert allocated_planners(auv, "cc-pomcp", whole, _Optimum()) is None
     assert allocated_planners(auv, "pomcp", asked, _Optimum()) is None
     assert allocated_planners(auv, "cc-pomcp", asked, None) is None
     assert math.isclose(made.mission_c_hat, 0.10)
@@ -186,19 +187,31 @@ def test_the_reference_is_not_played_where_the_search_finds_it_over_the_look_ahe
     assert dear.action == LOCALIZE
 
 
-def test_w2l_run_refuses_an_allocated_cc_pomcp_in_one_line(capsys):
-    """`w2l run` has no optimal fixed schedule to allocate by: one line naming the field, exit 2."""
-    from w2l_mission.cli import main
+def test_a_run_without_the_missions_schedule_refuses_to_allocate_and_w2l_run_plans_it():
+    """A bare run has no optimal fixed schedule to allocate by: one line naming the field. `w2l run` plans the
+    schedule first, on the run's seed, so the same seed flies the same run, allocated."""
+    from w2l_mission.app.run import RunRequest, simulate_run
+    from w2l_mission.errors import W2LError
+    from w2l_mission.sim.run import run_scenario
 
-    assert main(["run", "stt", "--planner", "cc-pomcp-allocated"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "budget_allocation" in err and "Traceback" not in err
+    stt = builtin_scenario("stt")
+    small = {"simulations": 200, "particles": 200}
+    with pytest.raises(W2LError) as refused:
+        run_scenario(stt, "cc-pomcp", params=default_params("cc-pomcp").with_changes(**small))
+    assert len(str(refused.value).splitlines()) == 1 and "budget_allocation" in str(refused.value)
+    first = simulate_run(RunRequest("stt", seed=2, changes=small)).record
+    again = simulate_run(RunRequest("stt", seed=2, changes=small)).record
+    untimed = [{k: v for k, v in r.to_json().items() if k != "planning_time_s"} for r in (first, again)]
+    assert first.outcome in ("goal", "failed") and untimed[0] == untimed[1]
+    # the searches were given their look-ahead's share, never more than the mission's budget left
+    assert all(0.0 <= c <= 0.10 + 1e-12 for c in first.c_hat)
 
 
 def test_the_study_replays_an_allocated_run_through_its_schedule():
-    from w2l_mission.study.spec import make_spec, replay_command
+    from w2l_mission.study.spec import make_spec, replay_command, schedule_seed
 
-    spec = make_spec(envs=["stt"], configs=["cc-pomcp-allocated", "cc-pomcp"], runs=1)
-    line = {"env": "stt", "config": "cc-pomcp-allocated", "run": 0, "seed": 5}
-    assert "study import replay" in replay_command(line, spec)
-    assert replay_command({**line, "config": "cc-pomcp"}, spec).startswith("w2l run stt --planner cc-pomcp ")
+    spec = make_spec(envs=["stt"], configs=["cc-pomcp", "optimal"], runs=1)
+    line = {"env": "stt", "config": "cc-pomcp", "run": 0, "seed": 5}
+    assert replay_command(line, spec) == (f"w2l run stt --planner cc-pomcp --seed 5 --reference-seed "
+                                          f"{schedule_seed(spec.seed, 'stt')}")
+    assert "study import replay" in replay_command({**line, "config": "optimal"}, spec)

@@ -55,6 +55,7 @@ def test_the_report_gives_the_online_policy_on_the_vehicle_from_seeded_runs():
     """What CC-POMCP would do with the planner on board: seeded online runs, the same for the same seed
     (threads or not), their failures and fixes with 95 % intervals."""
 
+    from w2l_mission.plan.allocation import allocated_planners
     from w2l_mission.sim.configs import scenario_params
     from w2l_mission.sim.run import default_max_steps, run_model
 
@@ -67,7 +68,8 @@ def test_the_report_gives_the_online_policy_on_the_vehicle_from_seeded_runs():
     lo, hi = first.online.fixes_ci95
     assert lo <= first.online.fixes_mean <= hi
     # the summary is the runs themselves: replay them one by one
-    records = [run_model(first.auv, planner="cc-pomcp", params=params, seed=s,
+    allocated = allocated_planners(first.auv, "cc-pomcp", params, first.optimum)
+    records = [run_model(first.auv, planner="cc-pomcp", params=params, seed=s, policy=allocated(),
                          max_steps=default_max_steps(first.auv.n_points, scenario.model))
                for s in range(first.online.seeds[0], first.online.seeds[1] + 1)]
     assert first.online.failures == sum(r.outcome == "failed" for r in records)

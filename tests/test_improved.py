@@ -20,6 +20,8 @@ from w2l_mission.sim.run import run_once
 
 PAPER = paper_params("cc-pomcp")
 PLUS = default_params("cc-pomcp")
+# the product's search as `cc-pomcp-priced` flies it: a bare run has no optimal fixed schedule to allocate by
+PRICED = PLUS.with_changes(r_fail=-200.0, budget_allocation="whole")
 EXACT = ModelParams(p_move_ok=1.0, p_overshoot=0.0, p_undershoot=0.0, reinvigoration=0.0)
 
 
@@ -186,7 +188,7 @@ def test_paper_budget_divides_by_gamma_and_the_products_spends_the_expected_cost
 
 def test_improved_run_never_fixes_in_a_lane_and_its_budget_tracks_the_belief(lanes_grid):
     classes, path, direction = lanes_grid
-    params = PLUS.with_changes(simulations=300, particles=300)
+    params = PRICED.with_changes(simulations=300, particles=300)
     for seed in range(3):
         rec = run_once(classes, path, direction, planner="cc-pomcp", params=params, seed=seed)
         # (a fix just outside a lane may still find the vehicle inside it: the rule is about what it knows)

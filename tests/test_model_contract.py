@@ -23,7 +23,8 @@ from w2l_mission.scenario import scenario_from_grid
 from w2l_mission.solver.interface import STATE_DTYPE
 from w2l_mission.solver.search import seed_numba
 
-PARAMS = default_params("cc-pomcp").with_changes(simulations=60, particles=60)
+# the whole budget in every look-ahead: a bare run has no optimal fixed schedule to allocate it by
+PARAMS = default_params("cc-pomcp").with_changes(simulations=60, particles=60, budget_allocation="whole")
 
 
 def check_problems():

@@ -22,9 +22,13 @@ from rerun.chunk import RrdReader
 from w2l_mission import cli
 from w2l_mission.errors import W2LError
 from w2l_mission.geo.grid import LAND, NO_SURFACE, GridMap
+from w2l_mission.params import default_params
 from w2l_mission.review import rerun_review as rv
 from w2l_mission.scenario import scenario_from_grid
 from w2l_mission.sim.run import RunRecord, run_scenario
+
+# the run the review shows: CC-POMCP as `cc-pomcp-priced` flies it, which needs no optimal fixed schedule
+WHOLE = default_params("cc-pomcp").with_changes(r_fail=-200.0, budget_allocation="whole")
 
 
 # --- fixtures -----------------------------------------------------------------------------------------
@@ -47,7 +51,7 @@ def utm_grid(classes: np.ndarray, cell: float = 50.0) -> GridMap:
 @pytest.fixture(scope="module")
 def synthetic_run():
     scenario = scenario_from_grid("tiny", GridMap.synthetic(tiny_classes(), name="tiny"), (0, 0), (5, 7))
-    record = run_scenario(scenario, planner="cc-pomcp", seed=3, keep_particles=True)
+    record = run_scenario(scenario, planner="cc-pomcp", seed=3, keep_particles=True, params=WHOLE)
     assert record.steps >= 8 and "localize" in record.actions  # the checks below need fixes to look at
     return scenario, record
 
@@ -55,7 +59,7 @@ def synthetic_run():
 @pytest.fixture(scope="module")
 def geo_run():
     scenario = scenario_from_grid("stt-tiny", utm_grid(tiny_classes()), (0, 0), (5, 7))
-    record = run_scenario(scenario, planner="cc-pomcp", seed=3, keep_particles=True)
+    record = run_scenario(scenario, planner="cc-pomcp", seed=3, keep_particles=True, params=WHOLE)
     return scenario, record
 
 

@@ -24,11 +24,12 @@ from w2l_mission.errors import W2LError
 from w2l_mission.scenario import builtin_scenario
 from w2l_mission.sim import configs as cfg
 from w2l_mission.sim import metrics as met
-from w2l_mission.sim.run import run_scenario
+from w2l_mission.plan.allocation import run_planner
 from w2l_mission.study import (
     RESULTS_NAME, StudyOptions, make_spec, read_results, record_summary, replay, replay_command, run_seed,
     run_study, spec_from_manifest, without_timing,
 )
+from w2l_mission.study.spec import schedule_seed
 from w2l_mission.study.store import LINE_FIELDS
 
 REPO = Path(__file__).resolve().parent.parent
@@ -153,13 +154,14 @@ def test_run_seed_is_stable_and_distinct():
     assert int(out.stdout) == run_seed(3, "stt", "m2", 41)
 
 
-def test_replay_with_run_scenario_and_w2l_run_gives_the_same_record(study, capsys):
+def test_replay_with_the_api_and_w2l_run_gives_the_same_record(study, capsys):
     outdir, result = study
     spec = result.spec
     line = next(x for x in result.lines if x["env"] == "tunnel" and x["config"] == "cc-pomcp" and x["run"] == 2)
-    # 1. the API with the recorded seed
+    # 1. the API with the recorded seed, its budget allocated by the schedule planned on the study's seed
     params = builtin_scenario("tunnel").planners["cc-pomcp"].with_changes(**SMALL)
-    record = run_scenario(builtin_scenario("tunnel"), "cc-pomcp", seed=line["seed"], params=params)
+    record = run_planner(builtin_scenario("tunnel"), "cc-pomcp", params, seed=line["seed"],
+                         reference_seed=schedule_seed(spec.seed, "tunnel"))
     replayed = record_summary(record, env="tunnel", config="cc-pomcp", run=2, wall_s=0.0)
     assert without_timing(replayed) == without_timing(line)
     # 2. the study's replay()

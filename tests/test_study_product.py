@@ -28,7 +28,7 @@ def test_the_environments_are_the_bundled_missions_by_name_and_pick_their_config
     (["--envs", "st-thomas"], "--envs: unknown environment 'st-thomas'; choose from training, training-nolanes, "
                               "tunnel, harbour, reef, stt, stt-paper, stt-chart, stt-west, stt-traffic"),
     (["--envs", "stt", "--planners", "optimum"], "--planners: unknown planner configuration 'optimum'; choose from "
-                                                 "cc-pomcp, cc-pomcp-paper, cc-pomcp-allocated, pomcp, m1, m2, m3, "
+                                                 "cc-pomcp, cc-pomcp-paper, cc-pomcp-priced, pomcp, m1, m2, m3, "
                                                  "optimal, replan"),
 ])
 def test_an_unknown_name_is_one_line_listing_the_valid_ones(tmp_path, capsys, argv, message):

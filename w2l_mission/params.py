@@ -195,7 +195,7 @@ class SearchParams:
     mixture_tolerance: str = "stderr"  # the width: "stderr" (of Q_R - lambda Q_C) or "ucb" (the paper's u(a))
     root_values: str = "greedy"       # the root's Q: "greedy" (every node below at its best action) or "mean"
     expected_cost_budget: int = 1     # 1 = a real step charges c_hat with the belief's expected cost C(b, a)
-    budget_allocation: str = "whole"  # what of the mission's budget one look-ahead may spend (BUDGET_ALLOCATIONS)
+    budget_allocation: str = "reference"  # what of the mission's budget one look-ahead may spend (BUDGET_ALLOCATIONS)
 
 
 @dataclass(frozen=True)
@@ -209,7 +209,7 @@ class AuvRewards:
 
     r_goal: float = 0.0
     r_localize: float = -3.0
-    r_fail: float = -200.0
+    r_fail: float = 0.0               # no price on a failure: the budget c_hat bounds it (a price is an option)
     r_move: float = 0.0
     fix_outside_no_surface: int = 1   # 1 = no fix planned where the dead-reckoned position is in a no-surface zone
     filter_spread_in_model: int = 1   # 1 = the search's model spreads the position as the particle filter does
@@ -491,6 +491,7 @@ PAPER_CC_POMCP_OVERRIDES = MappingProxyType({
     "fix_outside_no_surface": 0,
     "expected_cost_budget": 0,
     "filter_spread_in_model": 0,
+    "budget_allocation": "whole",
 })
 
 PAPER_PLANNER_PARAMS = {
@@ -506,12 +507,13 @@ DEFAULT_PLANNER_PARAMS = {"cc-pomcp": PlannerParams(), "pomcp": PAPER_PLANNER_PA
 
 # The base planners (docs/DESIGN.md, "The planners") and their variants, in the order the commands list them.
 register_planner("cc-pomcp", "cc-pomcp", kind=ONLINE, constrained=True,
-                 description="CC-POMCP bounding the whole mission's failure probability, c_hat = 0.10")
+                 description="CC-POMCP: the fewest surfacings within the whole mission's failure budget, c_hat = "
+                             "0.10, each look-ahead spending its share by the optimal fixed schedule")
 register_planner("cc-pomcp-paper", "cc-pomcp", PAPER_CC_POMCP_OVERRIDES,
                  description="CC-POMCP, the paper's parameters (discounted, c_hat = 0.10; docs/THRESHOLD.md)")
-register_planner("cc-pomcp-allocated", "cc-pomcp", {"r_fail": 0.0, "budget_allocation": "reference"},
-                 description="CC-POMCP with no failure price, each look-ahead spending its share of the budget by "
-                             "the optimal fixed schedule (w2l plan only)")
+register_planner("cc-pomcp-priced", "cc-pomcp", {"r_fail": -200.0, "budget_allocation": "whole"},
+                 description="CC-POMCP with a failure price of -200 and the whole budget in every look-ahead "
+                             "(the product's planner before the budget was allocated)")
 register_planner("pomcp", "pomcp", kind=ONLINE, description="POMCP, paper parameters (no cost constraint)")
 for _k in (1, 2, 3):
     register_planner(f"m{_k}", f"m{_k}", kind=STATIC, every_k=_k,

@@ -14,6 +14,7 @@ class RunRequest:
     mission: str                              # a mission file, or a bundled mission's name
     planner: str = "cc-pomcp"                 # a planner or a named configuration (`sim.configs.CONFIGS`)
     seed: int = 0
+    reference_seed: int | None = None         # the allocation's optimal fixed schedule's (None: `seed`)
     max_steps: int | None = None              # None: the run's own step limit (`sim.record.step_limit`)
     changes: Mapping[str, object] = field(default_factory=dict)   # planner parameters by their flat names
     # The name a bad value of a change is reported under (a command's option), by the parameter's name.
@@ -32,7 +33,7 @@ def simulate_run(request: RunRequest, note: Callable[[str], None] | None = None)
     building the mission noted (a point moved to water, ...) before the run starts."""
     from w2l_mission.scenario import load_scenario, resolve_mission
     from w2l_mission.sim.configs import get_config, scenario_params
-    from w2l_mission.sim.run import run_scenario
+    from w2l_mission.plan.allocation import run_planner
 
     get_config(request.planner, "--planner")  # an unknown name fails before the map is built
     scenario = load_scenario(resolve_mission(request.mission))
@@ -42,5 +43,8 @@ def simulate_run(request: RunRequest, note: Callable[[str], None] | None = None)
     config, params = scenario_params(scenario, request.planner)
     if request.changes:
         params = check_planner_params(params.with_changes(**request.changes), field_name=request.source_of)
-    record = run_scenario(scenario, config.planner, seed=request.seed, params=params, max_steps=request.max_steps)
+    # an allocating CC-POMCP's reference is planned as `w2l plan` plans it, on the run's seed by default
+    reference_seed = request.seed if request.reference_seed is None else request.reference_seed
+    record = run_planner(scenario, config.planner, params, seed=request.seed, max_steps=request.max_steps,
+                         reference_seed=reference_seed)
     return RunOutcome(record=record, planner=config.planner, params=params)

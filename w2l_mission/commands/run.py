@@ -23,6 +23,9 @@ def register(subparsers, help_text: str) -> None:
     parser.add_argument("--planner", default="cc-pomcp", metavar="{" + ",".join(CONFIGS) + "}",
                         help="high-level planner or named configuration, as in `w2l study` (default cc-pomcp)")
     parser.add_argument("--seed", default="0", help="random seed of the run (default 0): same seed, same run")
+    parser.add_argument("--reference-seed", dest="reference_seed", default=None,
+                        help="seed of the optimal fixed schedule CC-POMCP allocates its budget by, planned before "
+                             "the run (default: --seed)")
     parser.add_argument("--simulations", default=None, help="tree-search simulations per decision")
     parser.add_argument("--particles", default=None, help="belief particles (and root particles of the search)")
     parser.add_argument("--depth", default=None, help="tree-search depth")
@@ -82,6 +85,7 @@ def handle(args) -> int:
     from w2l_mission.app.run import RunRequest, simulate_run
 
     request = RunRequest(mission=args.mission, planner=args.planner, seed=whole_number(args.seed, "--seed", 0),
+                         reference_seed=whole_number(args.reference_seed, "--reference-seed", 0),
                          max_steps=whole_number(args.max_steps, "--max-steps", 1), changes=parameter_changes(args),
                          source_of=lambda key: PARAMETER_OPTIONS.get(key, key))
     outcome = simulate_run(request, note=lambda text: print(f"note: {text}", file=sys.stderr))

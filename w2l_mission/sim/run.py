@@ -64,14 +64,15 @@ def resolve_params(planner: str, params: PlannerParams | None, source: str = "pl
 
 def named_policy(planner: str, params: PlannerParams, model) -> Policy:
     """The policy a planner's name stands for, on the planner's `model`. A CC-POMCP that allocates its budget
-    by the optimal fixed schedule needs that schedule, which `w2l plan` and the study compute
-    (`plan.allocation`): asked for here, where there is none, it is refused rather than run with the whole
-    budget in every look-ahead."""
+    by the optimal fixed schedule needs that schedule, which `w2l plan`, `w2l run` and the study compute
+    (`plan.allocation.mission_optimum`, `run_allocated`): asked for here, where there is none, it is refused
+    rather than run with the whole budget in every look-ahead."""
     if planner in ONLINE_PLANNERS:
         if allocates_budget(planner, params):
             raise input_error("planner", "budget_allocation",
                               "'reference' allocates the budget by the mission's optimal fixed schedule, which "
-                              "only `w2l plan` and the study compute; use one of them, or 'whole' here")
+                              "this run was not given: fly it with w2l_mission.plan.allocation.run_allocated, "
+                              "or set budget_allocation = 'whole'")
         return OnlinePlanner(model.problem(), params)
     return StaticPlanner(planner)
 

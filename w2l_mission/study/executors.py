@@ -40,9 +40,9 @@ def run_task(task: Task, keep_particles: bool = False):
 
         return run_schedule(task, scenario, keep_particles=keep_particles)
     if allocates_budget(task.planner, task.params):
-        from w2l_mission.study.schedules import run_allocated
+        from w2l_mission.study.schedules import run_allocated_task
 
-        return run_allocated(task, scenario, keep_particles=keep_particles)
+        return run_allocated_task(task, scenario, keep_particles=keep_particles)
     from w2l_mission.sim.run import run_scenario
 
     return run_scenario(scenario, task.planner, seed=task.seed, params=task.params, keep_particles=keep_particles)
@@ -69,7 +69,8 @@ def warm_up(envs: Sequence[str] = ("training",)) -> float:
     # Two steps of each kind of planner with tiny searches: the compiled code is shape-generic, so this
     # loads every specialization the study uses. Each run reseeds, so this does not touch later runs.
     for planner in ("cc-pomcp", "pomcp", "m1"):
-        params = default_params(planner).with_changes(simulations=8, particles=8)
+        # a search's first steps load what an allocating one flies too; they need no reference
+        params = default_params(planner).with_changes(simulations=8, particles=8, budget_allocation="whole")
         run_scenario(_scenario(envs[0]), planner, seed=0, params=params, max_steps=2)
     return time.perf_counter() - began
 

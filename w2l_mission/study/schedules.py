@@ -8,35 +8,22 @@ so every worker, a resumed study and a replay fly the same schedule; the study r
 from __future__ import annotations
 
 from w2l_mission.errors import NoSchedule
-from w2l_mission.plan.allocation import allocated_planners
-from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, Optimum, find_optimum
+from w2l_mission.plan.allocation import mission_optimum, run_allocated
+from w2l_mission.plan.optimal import Optimum
 from w2l_mission.plan.replan import ReplanPolicy
-from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.policies import SchedulePolicy
 from w2l_mission.sim.run import RunOptions, default_max_steps, run_model
 
-# the certification's executions and the leg passes': `w2l plan`'s defaults
-CERTIFY_RUNS = 1000
-LEG_RUNS = 2000
-
-_PLANNED: dict = {}
-
-
 def planned(env: str, scenario, params, seed: int) -> tuple[object, Optimum]:
-    """(the model, the optimal fixed schedule) of `env` for `params` (CC-POMCP's), planned with `seed`; once per
-    process. A NoSchedule where no schedule certifies within the budget."""
-    key = (env, int(seed), repr(params))
-    if key not in _PLANNED:
-        auv = build_auv_model(scenario, params)
-        n = auv.n_points
-        optimum = find_optimum(scenario, auv, n, float(params.search.c_hat), runs=CERTIFY_RUNS,
-                               max_runs=DEFAULT_MAX_RUNS, seed=int(seed), leg_runs=LEG_RUNS,
-                               max_steps=default_max_steps(n, scenario.model))
-        if optimum.schedule is None:
-            raise NoSchedule(f"{env}: no fixed schedule certifies within the budget c_hat = "
-                             f"{params.search.c_hat:g}; leave optimal and replan out of --planners", "--planners")
-        _PLANNED[key] = (auv, optimum)
-    return _PLANNED[key]
+    """(the model, the optimal fixed schedule) of `env` for `params` (CC-POMCP's), planned with `seed`, once
+    per process (`plan.allocation.mission_optimum`); a NoSchedule where no schedule certifies within the budget
+    (a fixed schedule's row has nothing to fly; an allocating CC-POMCP re-plans its reference from the leg
+    risks all the same, `run_allocated_task`)."""
+    auv, optimum = mission_optimum(scenario, params, seed)
+    if optimum.schedule is None:
+        raise NoSchedule(f"{env}: no fixed schedule certifies within the budget c_hat = "
+                         f"{params.search.c_hat:g}; leave optimal and replan out of --planners", "--planners")
+    return auv, optimum
 
 
 def schedule_json(optimum: Optimum, seed: int) -> dict:
@@ -46,14 +33,12 @@ def schedule_json(optimum: Optimum, seed: int) -> dict:
             "p_fail": cert.risk.p_fail, "p_fail_ci95": list(cert.risk.p_fail_ci95), "runs": cert.risk.runs}
 
 
-def run_allocated(task, scenario, keep_particles: bool = False):
+def run_allocated_task(task, scenario, keep_particles: bool = False):
     """One run of CC-POMCP with its budget allocated by the environment's optimal fixed schedule, the one the
     study's schedule rows fly."""
-    auv, optimum = planned(task.env, scenario, task.params, task.schedule_seed)
-    return run_model(auv, planner=task.planner, params=task.params, seed=task.seed,
-                     max_steps=default_max_steps(auv.n_points, scenario.model),
-                     policy=allocated_planners(auv, task.planner, task.params, optimum)(),
-                     options=RunOptions(name=getattr(scenario, "name", ""), keep_particles=keep_particles))
+    auv, optimum = mission_optimum(scenario, task.params, task.schedule_seed)
+    return run_allocated(scenario, auv, optimum, task.planner, task.params, seed=task.seed,
+                         keep_particles=keep_particles)
 
 
 def run_schedule(task, scenario, keep_particles: bool = False):

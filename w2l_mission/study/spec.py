@@ -38,7 +38,7 @@ SCHEDULE_CONFIGS = {
 }
 # The product's study, the default where every environment is a mission in the metric model: the online
 # planner, the fixed schedule it is measured against, the re-planning baseline and the static policies.
-PRODUCT_CONFIGS = ("cc-pomcp", "cc-pomcp-allocated", "optimal", "replan", "m1", "m2", "m3")
+PRODUCT_CONFIGS = ("cc-pomcp", "cc-pomcp-priced", "optimal", "replan", "m1", "m2", "m3")
 
 
 def study_config(name: str) -> PlannerConfig:
@@ -164,13 +164,14 @@ def make_tasks(spec: StudySpec, params: dict[tuple[str, str], PlannerParams]) ->
 
 def replay_command(line: dict, spec: StudySpec, folder="OUTDIR") -> str:
     """A shell command that replays the run of a results line on its own, giving the same record (a fixed
-    schedule's row, or a CC-POMCP allocating its budget by one, replays with `study.replay`, which plans the
-    schedule first)."""
+    schedule's row replays with `study.replay`, which plans the schedule first; a CC-POMCP that may allocate
+    its budget by it is given the study's seed of that schedule)."""
     config = line["config"]
-    allocated = study_config(config).overrides.get("budget_allocation") == "reference"
-    if config in SCHEDULE_CONFIGS or allocated:
+    if config in SCHEDULE_CONFIGS:
         return (f"python -c \"from w2l_mission.study import replay; print(replay('{folder}', '{line['env']}', "
                 f"'{line['config']}', {line['run']}).outcome)\"")
     extra = "".join(f" --{k} {v}" for k, v in (("simulations", spec.simulations), ("particles", spec.particles))
                     if v is not None)
+    if study_config(config).planner == "cc-pomcp":
+        extra += f" --reference-seed {schedule_seed(spec.seed, line['env'])}"
     return f"w2l run {line['env']} --planner {line['config']} --seed {line['seed']}{extra}"
