@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from test_optimal import metric_channel  # noqa: F401  (a module fixture: the 700 m metric channel)
 from test_schedule import corner_grid
 from w2l_mission.params import paper_params
 from w2l_mission.plan.optimal import LegRisks, find_optimum
@@ -158,6 +159,7 @@ def test_each_fix_charges_the_leg_it_ends_and_re_solves_from_where_it_put_the_ve
         decision = policy.decide(None, view(surfaced))
         assert decision.action == LOCALIZE
         policy.observe(decision, Outcome(-3.0, 0.0, 0.0, False, view(put_at)))
+        policy.decide(None, view(put_at))   # the re-solve waits for the belief after the fix, which decide brings
 
     assert policy.decide(None, view(2)).action == MOVE
     fix_at(3, 4)
@@ -169,3 +171,122 @@ def test_each_fix_charges_the_leg_it_ends_and_re_solves_from_where_it_put_the_ve
     assert policy.decide(None, view(next_fix - 1)).action == MOVE
     fix_at(next_fix, next_fix)
     assert policy.budget == pytest.approx(budget_after(budget, risk[4, next_fix]))
+
+
+@pytest.fixture(scope="module")
+def scale_channel():
+    """A 2 km metric channel 100 m wide with a DVL over ground (no current to learn), its cross-track drift known
+    only as [1, 4] x 0.5 %: the belief after a fix knows the run's scale better than the prior, and the optimum
+    for 10 % has 3 fixes, the first at point 2."""
+    from test_navigation import channel
+    from w2l_mission.params import NavigationParams
+
+    nav = NavigationParams(model="metric", velocity_reference="ground", along_track_pct=1.0, cross_track_pct=0.5,
+                           error_scale_range=(1.0, 4.0))
+    scenario = channel(nav, width_cells=2, length_cells=40, cell=50.0)
+    auv = build_auv_model(scenario, CC)
+    optimum = find_optimum(scenario, auv, auv.n_points, 0.1, runs=1000, max_runs=8000, seed=1)
+    assert optimum.schedule is not None and len(optimum.schedule) == 3
+    return auv, optimum
+
+
+def particles_of_scale(auv, scale, n=1000, seed=0):
+    """A belief whose every particle has the error scale `scale` (the rest drawn from the prior)."""
+    from w2l_mission.problems.auv.metric.kernels import ERROR_SCALE
+
+    particles = auv.initial_states(n, np.random.default_rng(seed))
+    if scale is not None:
+        particles[:, ERROR_SCALE] = scale
+    return particles
+
+
+def test_where_a_fix_teaches_nothing_the_posterior_legs_are_the_prior_legs(corner, metric_channel):  # noqa: F811
+    """The paper-grid corner and a metric channel without a scale range or a mixture: the legs carry no model to
+    re-simulate with, so every re-solve is on the prior's legs, the numbers of before."""
+    from w2l_mission.plan.optimal import leg_risks
+
+    for scenario, auv in (corner, metric_channel):
+        legs = leg_risks(scenario, auv, len(scenario.path) if auv.kind == "paper-grid" else auv.n_points, runs=500,
+                         seed=2)
+        assert legs.model is None
+        assert legs.posterior(np.zeros((50, 12)), 2) is legs
+
+
+def test_legs_re_simulated_from_the_prior_are_the_prior_legs(scale_channel):
+    """Particles drawn from the prior give the leg passes' risks again, within the sampling error of two sets of
+    2,000 executions (5 standard errors at every entry), and no bias over the table; the same belief gives the
+    same legs."""
+    auv, optimum = scale_channel
+    legs, here = optimum.legs, optimum.schedule[0]
+    prior_particles = particles_of_scale(auv, None)
+    post = legs.posterior(prior_particles, here)
+    rows = [here, *(c for c in legs.candidates if c > here)]
+    a, b = post.risk[rows], legs.risk[rows]
+    finite = np.isfinite(a) & np.isfinite(b)
+    assert finite.sum() > 50
+    pooled = 0.5 * (a[finite] + b[finite])
+    se = np.sqrt(2 * pooled * (1 - pooled) / legs.runs) + 1.0 / legs.runs
+    assert np.all(np.abs(a[finite] - b[finite]) <= 5 * se)
+    assert abs(np.mean(a[finite] - b[finite])) < 0.005
+    assert np.all(np.isnan(post.risk[:here]))
+    assert np.array_equal(legs.posterior(prior_particles, here).risk, post.risk, equal_nan=True)
+
+
+def test_after_a_fix_that_says_small_scale_it_drops_fixes_and_for_a_large_scale_it_keeps_them(scale_channel):
+    """Driven by hand, under a budget of 5 %: the first fix of the optimum [2, 7, 15] taken where planned. On the
+    prior's legs the re-solve needs two more fixes; a belief whose particles say the scale is 1 re-solves to fewer
+    fixes, one that says 4 to more, each within the budget left."""
+    from w2l_mission.problems.auv.layout import ACTIVE, LOCALIZE, STATUS
+    from w2l_mission.problems.auv.policies import VehicleView
+    from w2l_mission.solver.interface import Outcome
+
+    auv, optimum = scale_channel
+    first = optimum.schedule[0]
+
+    def view(progress):
+        state = np.zeros(auv.state_dim)
+        state[STATUS] = ACTIVE
+        return VehicleView(state, True, progress)
+
+    def after_first_fix(belief):
+        policy = ReplanPolicy(optimum.legs, optimum.schedule, 0.05)
+        decision = policy.decide(None, view(first))
+        assert decision.action == LOCALIZE
+        policy.observe(decision, Outcome(-3.0, 0.0, 0.0, False, view(first)))
+        policy.decide(belief, view(first))
+        return policy.resolves[-1]
+
+    ahead = optimum.schedule[1:]
+    prior = after_first_fix(None)
+    assert prior["before"] == ahead and len(prior["after"]) == len(ahead) == 2
+    small, large = after_first_fix(particles_of_scale(auv, 1.0)), after_first_fix(particles_of_scale(auv, 4.0))
+    assert len(small["after"]) < len(ahead) < len(large["after"])
+    for step in (prior, small, large):
+        assert step["risk"] <= step["budget"]
+
+
+def test_the_allocations_reference_is_re_planned_on_the_belief_after_a_fix(scale_channel):
+    """`ReferenceAllocation` (cc-pomcp-allocated's reference) after the same first fix: a belief that says scale 1
+    plans fewer fixes than one that says 4, on the same budget; before any fix it plans on the prior's legs."""
+    from w2l_mission.plan.allocation import ReferenceAllocation, schedule_from
+    from w2l_mission.problems.auv.layout import ACTIVE, FIXED, STATUS
+    from w2l_mission.problems.auv.policies import VehicleView
+
+    auv, optimum = scale_channel
+    first = optimum.schedule[0]
+
+    def view(progress, fixed):
+        state = np.zeros(auv.state_dim)
+        state[STATUS], state[FIXED] = ACTIVE, float(fixed)
+        return VehicleView(state, True, progress)
+
+    planned = []
+    for scale in (1.0, 4.0):
+        allocation = ReferenceAllocation(optimum.legs)
+        belief = particles_of_scale(auv, scale)
+        allocation.share(belief, view(0, False), 8, 0.05)
+        assert allocation.schedule == schedule_from(optimum.legs, 0, 0.05)   # the start: the prior's legs
+        allocation.share(belief, view(first, True), 8, 0.05)
+        assert allocation.replanned_at == first
+        planned.append(allocation.schedule)
+    assert len(planned[0]) < len(planned[1])

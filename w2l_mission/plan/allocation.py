@@ -23,8 +23,9 @@ from w2l_mission.solver.planner import OnlinePlanner
 class ReferenceAllocation:
     """The look-ahead's share of the budget by the optimal fixed schedule from the vehicle's last fix (a
     `solver.planner.Reference`), for one run: after every fix, the DP over the leg risks is solved again from
-    the fix's decision point with the budget that is left (open-loop feedback), and its schedule's risk profile
-    is the allocation until the next fix."""
+    the fix's decision point with the budget that is left (open-loop feedback), on the legs as the belief after
+    the fix sees them (`LegRisks.posterior`: the prior's where a fix teaches nothing), and its schedule's risk
+    profile is the allocation until the next fix."""
 
     def __init__(self, legs: LegRisks):
         self.legs = legs
@@ -32,23 +33,25 @@ class ReferenceAllocation:
         self.remaining: np.ndarray | None = None   # the current reference's risk after each decision point
         self.replanned_at: int | None = None
 
-    def _replan(self, state, budget: float) -> None:
+    def _replan(self, belief, state, budget: float) -> None:
         here = max(int(state.progress), 0)
         if self.remaining is None or (state.state[FIXED] > 0 and here != self.replanned_at):
-            self.schedule = schedule_from(self.legs, here, budget)
-            self.remaining = remaining_risk(self.legs, here, self.schedule)
+            # at the start, before any fix, the prior's own legs
+            legs = self.legs.posterior(belief, here) if state.state[FIXED] > 0 else self.legs
+            self.schedule = schedule_from(legs, here, budget)
+            self.remaining = remaining_risk(legs, here, self.schedule)
             self.replanned_at = here
 
     def action(self, belief, state, budget: float) -> int:
         """What the reference does now: localize where the vehicle has reached its next fix (or cannot move)."""
-        self._replan(state, budget)
+        self._replan(belief, state, budget)
         later = [fix for fix in self.schedule if fix > self.replanned_at]
         return int(scheduled_action(state.can_move, max(int(state.progress), 0), later[0] if later else NO_FIX))
 
     def share(self, belief, state, depth: int, budget: float) -> float:
         """The reference's risk over the next `depth` decision points from the vehicle's, over its risk from
         there to the end; 1 where the reference takes no risk beyond (the window may spend all that is left)."""
-        self._replan(state, budget)
+        self._replan(belief, state, budget)
         here = max(int(state.progress), 0)
         last = len(self.remaining) - 1
         here = min(here, last)

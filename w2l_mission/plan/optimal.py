@@ -35,12 +35,14 @@ from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.plan.schedule import GrowingEstimate, RiskEstimate, _start_states, simulator_of
 from w2l_mission.problems.auv.builders import nearest_cells
 from w2l_mission.problems.auv.layout import ACTIVE, FAILED, LOCALIZE, MOVE, STATUS
+from w2l_mission.problems.auv.metric.kernels import MF_WEIGH_FIX
 from w2l_mission.problems.auv.policies import fixes_passed, next_scheduled, scheduled_action
 from w2l_mission.sim.record import step_limit
 from w2l_mission.solver.interface import SIMULATOR_T, STATE_DTYPE, entry_point
 
 # Leg passes use their own streams, apart from the plan's, so that adding the optimum changes no other number.
 LEG_STREAM = 2
+POSTERIOR_STREAM = 3   # the passes re-simulated from a belief after a fix (`posterior_leg_risks`)
 WITHIN, OVER, UNDECIDED = "within", "over", "undecided"
 DEFAULT_MAX_RUNS = 64_000   # 64 x the default --runs; on St. Thomas about 1 s of simulation
 
@@ -220,6 +222,18 @@ class LegRisks:
     # per start i, the last decision point its pass reached (the last point: it ran to the end); r(i -> j)
     # past it is a lower bound (`leg_risks`)
     reach: dict[int, int] | None = None
+    # where a fix teaches (`fix_teaches`): the model and the passes' settings, to re-simulate them from a belief
+    model: object = field(default=None, repr=False, compare=False)
+    saturation: float = 1.0
+    max_steps: int = 0
+
+    def posterior(self, belief, here: int) -> "LegRisks":
+        """The legs from a fix at `here` as the belief after it (its particles, model states) sees them
+        (`posterior_leg_risks`); these legs themselves where a fix teaches nothing, or without a belief."""
+        if self.model is None or belief is None or len(belief) == 0:
+            return self
+        return posterior_leg_risks(self.model, self, belief, here, saturation=self.saturation,
+                                   max_steps=self.max_steps)
 
 
 def fix_candidates(scenario, auv, n_points: int) -> list[int]:
@@ -248,50 +262,94 @@ def leg_risks(scenario, auv, n_points: int, *, runs: int = 2000, seed: int = 0, 
     "The optimal fixed schedule"). Each pass costs the distance its risk takes to saturate, not the rest of the route:
     the passes grow with the route, not with its square."""
     candidates = fix_candidates(scenario, auv, n_points)
-    max_steps = step_limit(n_points, max_steps)
     simulator = simulator_of(auv)
     risk = np.full((n_points, n_points), np.nan)
-    last = int(n_points) - 1
+    settings = (simulator, step_limit(n_points, max_steps), saturation)
     reach: dict[int, int] = {}
 
     def one_pass(i):
         pass_seed = int(np.random.SeedSequence([int(seed), LEG_STREAM, i]).generate_state(1)[0])
         starts = _start_states(auv, runs, pass_seed)
-        if i > 0:
-            starts = np.ascontiguousarray(auv.fixed_at(starts, i), STATE_DTYPE)
-        states, furthest = np.empty_like(starts), np.zeros(runs, np.int64)
-        steps, live = np.zeros(runs, np.int64), np.zeros(runs, np.bool_)
-        travel, surfacing, ends = np.zeros(n_points + 1, np.int64), np.zeros(n_points, np.int64), np.zeros(1, np.int64)
-        # each call seeds the compiled stream of its own thread (numba's is per thread): the same numbers
-        # whatever the number of threads
-        _setup(simulator, starts, states, furthest, live, pass_seed, i > 0)
-        window, stop, widening = FIRST_WINDOW if saturation < 1.0 else last, i, 0
-        while True:
-            stop = min(last, i + window)
-            # a run reaching the last point still flies on to its arrival: no stop there
-            settings = LegPass(int(max_steps), pass_seed + widening, int(stop) if stop < last else int(n_points))
-            _fly_leg(simulator, states, furthest, steps, live, travel, surfacing, ends, settings)
-            if stop == last or travel[:stop + 1].sum() >= saturation * runs:
-                break
-            window, widening = window + WINDOW_STEP, widening + 1
-        before = np.cumsum(travel[:n_points])
-        risk[i, i + 1:stop + 1] = (before + surfacing)[i + 1:stop + 1] / runs
-        if stop == last:
-            risk[i, last] = ends[0] / runs
-        else:
-            risk[i, stop + 1:] = before[stop] / runs
-        reach[i] = stop
+        reach[i] = _leg_pass(auv, settings, starts, i, pass_seed, risk[i])
 
-    starts_at = [0, *candidates]
-    workers = max(1, min(threads or os.cpu_count() or 1, 8, len(starts_at)))
-    if workers == 1:
-        for i in starts_at:
-            one_pass(i)
-    else:
-        # the compiled pass releases the GIL (nogil): the passes run side by side
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(one_pass, starts_at))
+    _passes(one_pass, [0, *candidates], threads)
     return LegRisks(risk=risk, candidates=candidates, runs=int(runs), seed=int(seed),
+                    reach=dict(sorted(reach.items())), model=auv if fix_teaches(auv) else None,
+                    saturation=float(saturation), max_steps=int(max_steps))
+
+
+def _passes(one_pass, starts_at: list[int], threads: int) -> None:
+    """`one_pass(i)` for every i of `starts_at`, on `threads` pool threads (0: one per core, at most 8), never on
+    the caller's: numba's stream is per thread, and a pass seeds its own, so the caller's (a run's belief and
+    search draw from it) is left as it was."""
+    workers = max(1, min(threads or os.cpu_count() or 1, 8, len(starts_at)))
+    # the compiled pass releases the GIL (nogil): the passes run side by side
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(one_pass, starts_at))
+
+
+def _leg_pass(auv, settings, starts: np.ndarray, i: int, pass_seed: int, row: np.ndarray) -> int:
+    """`leg_risks`' pass of the executions `starts` (one per run) from a fix at i (the start, 0, without one):
+    r(i -> j) written into `row` (indexed by j); returns the last decision point it reached."""
+    simulator, max_steps, saturation = settings
+    n_points = row.shape[0]
+    last = n_points - 1
+    runs = starts.shape[0]
+    if i > 0:
+        starts = np.ascontiguousarray(auv.fixed_at(starts, i), STATE_DTYPE)
+    states, furthest = np.empty_like(starts), np.zeros(runs, np.int64)
+    steps, live = np.zeros(runs, np.int64), np.zeros(runs, np.bool_)
+    travel, surfacing, ends = np.zeros(n_points + 1, np.int64), np.zeros(n_points, np.int64), np.zeros(1, np.int64)
+    # each call seeds the compiled stream of its own thread (numba's is per thread): the same numbers
+    # whatever the number of threads
+    _setup(simulator, starts, states, furthest, live, pass_seed, i > 0)
+    window, stop, widening = FIRST_WINDOW if saturation < 1.0 else last, i, 0
+    while True:
+        stop = min(last, i + window)
+        # a run reaching the last point still flies on to its arrival: no stop there
+        leg = LegPass(int(max_steps), pass_seed + widening, int(stop) if stop < last else int(n_points))
+        _fly_leg(simulator, states, furthest, steps, live, travel, surfacing, ends, leg)
+        if stop == last or travel[:stop + 1].sum() >= saturation * runs:
+            break
+        window, widening = window + WINDOW_STEP, widening + 1
+    before = np.cumsum(travel[:n_points])
+    row[i + 1:stop + 1] = (before + surfacing)[i + 1:stop + 1] / runs
+    if stop == last:
+        row[last] = ends[0] / runs
+    else:
+        row[stop + 1:] = before[stop] / runs
+    return int(stop)
+
+
+def fix_teaches(auv) -> bool:
+    """Whether a fix's reading re-weighs the belief (`metric.belief.weigh_fix`: an error scale known only as a
+    range, a current forecast that may be wrong in kind), so that the legs ahead depend on what it showed."""
+    mf = getattr(auv, "mf", None)
+    return getattr(auv, "kind", None) == "metric" and mf is not None and mf[MF_WEIGH_FIX] > 0.0
+
+
+def posterior_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *, saturation: float,
+                        max_steps: int = 0, threads: int = 0) -> LegRisks:
+    """The leg risks from a fix at `here` on, as the belief after that fix sees them (docs/DESIGN.md, "The
+    re-planning baseline"): `leg_risks`' passes from `here` and from every candidate after it, their
+    executions drawn from the belief's `particles` (model states: their errors that hold for the run, such as the
+    scale, the current's error, the rates where they persist) in place of the prior. Rows before `here` are
+    NaN. `legs.runs` executions a pass, each pass seeded by `legs.seed`, the fix's point and its own start, so
+    the same belief gives the same legs."""
+    n_points = legs.risk.shape[0]
+    risk = np.full((n_points, n_points), np.nan)
+    settings = (simulator_of(auv), step_limit(n_points, max_steps), saturation)
+    particles = np.ascontiguousarray(particles, STATE_DTYPE)
+    draw = np.random.default_rng(np.random.SeedSequence([int(legs.seed), POSTERIOR_STREAM, int(here)]))
+    starts = np.ascontiguousarray(particles[draw.integers(0, len(particles), int(legs.runs))])
+    reach: dict[int, int] = {}
+
+    def one_pass(i):
+        pass_seed = int(np.random.SeedSequence([int(legs.seed), POSTERIOR_STREAM, int(here), i]).generate_state(1)[0])
+        reach[i] = _leg_pass(auv, settings, starts, i, pass_seed, risk[i])
+
+    _passes(one_pass, [int(here), *(c for c in legs.candidates if c > here)], threads)
+    return LegRisks(risk=risk, candidates=legs.candidates, runs=legs.runs, seed=legs.seed,
                     reach=dict(sorted(reach.items())))
 
 

@@ -10,11 +10,15 @@ that the charge and the tails are on one scale: the tail of the schedule it flie
 budget left, and a re-solve departs from it only where the fix put the vehicle elsewhere than planned or the
 budget has room to spare.
 
-The posterior after a fix: without a learning navigator, the vehicle's state after a fix is a fresh start at
-the fix (the errors drawn anew), so the legs from a fix at point p are exactly the leg passes from p
-(`plan.optimal.leg_risks`), computed once. With a learning navigator the legs depend on every earlier fix; the
-leg passes take the navigator's knowledge at p to be what one fix at p after the start teaches, and this policy
-re-solves on those legs, not on the real fix history (the restriction docs/DESIGN.md states).
+The posterior after a fix: without a learning navigator and where a fix teaches nothing, the vehicle's state
+after a fix is a fresh start at the fix (the errors drawn anew), so the legs from a fix at point p are the leg
+passes from p (`plan.optimal.leg_risks`), computed once. Where a fix teaches (an error scale known only as a
+range, a current that may be of one kind or another: the belief weighs the fix), the re-solve waits for the
+belief after the fix, which the next `decide` brings, and re-simulates the passes from p on with their
+executions drawn from its particles (`LegRisks.posterior`). With a learning navigator and nothing else to
+learn, the legs depend on when the earlier fixes were, not on what they showed; the leg passes take the
+navigator's knowledge at p to be what one fix at p after the start teaches, and this policy re-solves on those
+legs, not on the real fix history (the restriction docs/DESIGN.md states).
 """
 
 from __future__ import annotations
@@ -72,14 +76,21 @@ class ReplanPolicy:
 
     def __init__(self, legs: LegRisks, schedule, c_hat: float):
         self.name = "re-planning"
-        self.legs = legs
+        self.prior_legs = legs
+        self.legs = legs             # what the schedule it flies was solved on: the prior's, then each fix's posterior
         self.budget = float(c_hat)
         self.flying = SchedulePolicy(schedule)
         self.leg_from = 0            # the decision point of the last fix (the start before the first)
         self.surfaced_at = 0         # where the dead-reckoned position was when the vehicle surfaced
+        self.fixed_at: int | None = None   # a fix survived there and not yet re-solved from
         self.resolves: list[dict] = []
 
     def decide(self, belief: np.ndarray, state: VehicleView) -> Decision:
+        if self.fixed_at is not None:
+            # the belief after the fix, which `observe` does not see
+            self.legs = self.prior_legs.posterior(belief, self.fixed_at)
+            self._resolve(self.fixed_at)
+            self.fixed_at = None
         decision = self.flying.decide(belief, state)
         if decision.action == LOCALIZE:
             self.surfaced_at = int(state.progress)
@@ -90,20 +101,26 @@ class ReplanPolicy:
         after: VehicleView = outcome.state
         if decision.action != LOCALIZE or outcome.terminal or after.state[STATUS] == FAILED:
             return
+        # the leg's risk as the legs its plan was solved on saw it, before the fix told more: the spend of a
+        # chance constraint is charged on the belief it was taken under, as CC-POMCP's step cost is
         spent = self.legs.risk[self.leg_from, self.surfaced_at] if self.surfaced_at > self.leg_from else 0.0
         self.budget = budget_after(self.budget, float(spent) if math.isfinite(spent) else 1.0)
         here = int(after.progress)
         if here < 0:
             return   # off the route: no leg starts there
         self.leg_from = here
-        self._resolve(here)
+        self.fixed_at = here
 
     def _resolve(self, here: int) -> None:
         ahead = [int(x) for x in self.flying.schedule[self.flying.next_k:] if x > here]
         current = tail_risk(self.legs, here, ahead)
         best = best_tail(self.legs, here, self.budget)
-        # the tail it flies is kept unless the DP fits fewer fixes in the budget left, or it no longer fits
-        better = best is not None and (len(best[0]) < len(ahead) or current > self.budget)
+        # the tail it flies is kept unless the DP fits fewer fixes in the budget left, or it no longer fits; on a
+        # posterior's legs also where the DP's tail of as many fixes is safer (the refined schedule it flies was
+        # refined on the prior)
+        posterior = self.legs is not self.prior_legs
+        better = best is not None and (len(best[0]) < len(ahead) or current > self.budget
+                                       or (posterior and len(best[0]) == len(ahead) and best[1] < current))
         if better:
             flying = SchedulePolicy(best[0])
             flying.furthest = here     # a leg from a fix at `here`, as the leg passes fly it
