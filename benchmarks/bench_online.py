@@ -3,16 +3,18 @@
     python benchmarks/bench_online.py [--runs 300] [--seed 2026] [--missions stt stt-chart stt-west]
                                       [--set r_fail=0.0 depth=16 ...]
                                       [--nav error_scale_range=1,4 current_mixture=0.1:0:0.5,-0.1:0:0.5 ...]
+                                      [--no-online]
 
 Per mission: the optimal fixed schedule for the budget (`w2l plan --planner optimal`: the DP's schedule refined
 and certified by the full Monte-Carlo) and `runs` seeded online runs of the mission's CC-POMCP on the simulated
 vehicle (`plan.pipeline.online_summary`, the runs `w2l plan --online-runs` makes, its budget allocated by that
 optimum where the parameters ask for it: `--set r_fail=0.0 budget_allocation=reference`), and the optimal
 schedule flown on the same vehicles (its surfacings include those the arrival forces, as the online runs' do)
-and the re-planning baseline from it (`plan.replan`),
+and the re-planning baseline from it (`plan.replan`: on the posterior's legs after every fix where a fix teaches,
+a scale range or a current mixture),
 with 95 % intervals: the failure rate by Clopper-Pearson, the surfacings a run by the normal approximation. The
 run seeds derive from --seed through the plan's own stream, so they are not the seeds any tuning used (tuning
-used 10000 + i).
+used 10000 + i). `--no-online` leaves the online runs out (their columns "-"): the references alone.
 """
 
 from __future__ import annotations
@@ -53,7 +55,8 @@ def navigation_overrides(items) -> dict:
     return out
 
 
-def one_mission(name: str, runs: int, seed: int, overrides: dict, navigation: dict | None = None) -> dict:
+def one_mission(name: str, runs: int, seed: int, overrides: dict, navigation: dict | None = None,
+                online_runs: bool = True) -> dict:
     scenario = load_scenario(resolve_mission(name)) if name.endswith(".toml") else builtin_scenario(name)
     if navigation:
         scenario = replace(scenario, navigation=replace(scenario.navigation, **navigation))
@@ -65,7 +68,8 @@ def one_mission(name: str, runs: int, seed: int, overrides: dict, navigation: di
                            max_runs=DEFAULT_MAX_RUNS,
                            seed=derived_seed(seed, RISK_STREAM), max_steps=max_steps)
     t0 = time.perf_counter()
-    online = online_summary(auv, "cc-pomcp", params, runs=runs, seed=seed, max_steps=max_steps, optimum=optimum)
+    online = (online_summary(auv, "cc-pomcp", params, runs=runs, seed=seed, max_steps=max_steps, optimum=optimum)
+              if online_runs else None)
     online_s = time.perf_counter() - t0
     # the optimal schedule flown on the same vehicles: its surfacings include those the arrival forces
     first = derived_seed(seed, ONLINE_STREAM)
@@ -96,6 +100,7 @@ def main() -> None:
                         help="CC-POMCP parameters to change (PlannerParams fields), e.g. r_fail=0.0")
     parser.add_argument("--nav", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="[vehicle.navigation] fields to change, e.g. learn_from_fixes=1 error_scale_range=1,4")
+    parser.add_argument("--no-online", action="store_true", help="the fixed schedule and the re-planner only")
     args = parser.parse_args()
     navigation = navigation_overrides(args.nav)
     types = FIELD_TYPES
@@ -110,17 +115,24 @@ def main() -> None:
           "| online CC-POMCP: surfacings [95 %] | its failures [95 %] | online - flown |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.missions:
-        row = one_mission(name, args.runs, args.seed, overrides, navigation)
+        row = one_mission(name, args.runs, args.seed, overrides, navigation, online_runs=not args.no_online)
         opt, onl = row["optimum"], row["online"]
         o_risk = opt.certified.risk
-        lo, hi = onl.p_fail_ci95
-        f_lo, f_hi = onl.fixes_ci95
-        s_mean = mean_ci95([r.localizations for r in row["flown"]])[0]
         print(f"| {row['mission']} | {100 * row['c_hat']:g} % | {opt.fixes} | {100 * o_risk.p_fail:.1f} % "
               f"[{100 * o_risk.p_fail_ci95[0]:.1f}, {100 * o_risk.p_fail_ci95[1]:.1f}] | {flown_cells(row['flown'])} "
-              f"| {flown_cells(row['replan'])} | {onl.fixes_mean:.2f} "
-              f"[{f_lo:.2f}, {f_hi:.2f}] | {100 * onl.p_fail:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
-              f"{onl.fixes_mean - s_mean:+.2f} |", flush=True)
+              f"| {flown_cells(row['replan'])} | {online_cells(onl, row['flown'])} |", flush=True)
+
+
+def online_cells(onl, flown) -> str:
+    """The online runs' surfacings and failures with their intervals, and the surfacings over the flown
+    optimum's, as three table cells ("-" without online runs)."""
+    if onl is None:
+        return "- | - | -"
+    lo, hi = onl.p_fail_ci95
+    f_lo, f_hi = onl.fixes_ci95
+    s_mean = mean_ci95([r.localizations for r in flown])[0]
+    return (f"{onl.fixes_mean:.2f} [{f_lo:.2f}, {f_hi:.2f}] | {100 * onl.p_fail:.1f} % [{100 * lo:.1f}, "
+            f"{100 * hi:.1f}] | {onl.fixes_mean - s_mean:+.2f}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ after every fix with the budget left."""
 
 import itertools
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -242,6 +243,7 @@ def test_after_a_fix_that_says_small_scale_it_drops_fixes_and_for_a_large_scale_
 
     auv, optimum = scale_channel
     first = optimum.schedule[0]
+    legs = replace(optimum.legs, optimism=1.0)   # the budget on the legs' own scale
 
     def view(progress):
         state = np.zeros(auv.state_dim)
@@ -249,7 +251,7 @@ def test_after_a_fix_that_says_small_scale_it_drops_fixes_and_for_a_large_scale_
         return VehicleView(state, True, progress)
 
     def after_first_fix(belief):
-        policy = ReplanPolicy(optimum.legs, optimum.schedule, 0.05)
+        policy = ReplanPolicy(legs, optimum.schedule, 0.05)
         decision = policy.decide(None, view(first))
         assert decision.action == LOCALIZE
         policy.observe(decision, Outcome(-3.0, 0.0, 0.0, False, view(first)))
@@ -290,3 +292,19 @@ def test_the_allocations_reference_is_re_planned_on_the_belief_after_a_fix(scale
         assert allocation.replanned_at == first
         planned.append(allocation.schedule)
     assert len(planned[0]) < len(planned[1])
+
+
+def test_its_budget_is_on_the_legs_scale(scale_channel):
+    """The legs' optimism is the optimum's certified risk over their own estimate of its schedule (at least 1), and
+    the re-planner compares its tails with c_hat over it: the certified schedule's own estimate fits that budget,
+    so where its fixes fall as planned it keeps them, and the legs' optimism drops none of them."""
+    from w2l_mission.plan.optimal import estimated_success
+
+    _auv, optimum = scale_channel
+    legs = optimum.legs
+    estimate = 1.0 - estimated_success(legs, optimum.schedule)
+    assert legs.optimism == pytest.approx(max(1.0, optimum.certified.risk.p_fail / estimate))
+    assert legs.optimism > 1.0            # independent legs from the decision points are optimistic in a channel
+    policy = ReplanPolicy(legs, optimum.schedule, 0.1)
+    assert policy.budget == pytest.approx(0.1 / legs.optimism)
+    assert estimate <= policy.budget

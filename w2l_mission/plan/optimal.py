@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -226,6 +226,9 @@ class LegRisks:
     model: object = field(default=None, repr=False, compare=False)
     saturation: float = 1.0
     max_steps: int = 0
+    # the optimum's certified risk over these legs' estimate of its schedule, at least 1 (`find_optimum`): how
+    # optimistic the legs' independence is on this route, for a re-planner that compares their tails with a budget
+    optimism: float = 1.0
 
     def posterior(self, belief, here: int) -> "LegRisks":
         """The legs from a fix at `here` as the belief after it (its particles, model states) sees them
@@ -350,7 +353,7 @@ def posterior_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *
 
     _passes(one_pass, [int(here), *(c for c in legs.candidates if c > here)], threads)
     return LegRisks(risk=risk, candidates=legs.candidates, runs=legs.runs, seed=legs.seed,
-                    reach=dict(sorted(reach.items())))
+                    reach=dict(sorted(reach.items())), optimism=legs.optimism)
 
 
 def optimal_schedules(legs: LegRisks, max_fixes: int | None = None, *, budget: float | None = None,
@@ -585,8 +588,18 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
 
     chosen = _fewest_within(dp, budget, attempt, tried)
     curve = _tradeoff_curve(dp, chosen, tried, verified, verify, saturation)
+    if chosen is not None:
+        legs = replace(legs, optimism=_optimism(legs, *verified[chosen]))
     return Optimum(schedule=None if chosen is None else verified[chosen][0],
                    certified=None if chosen is None else verified[chosen][1], curve=curve, legs=legs, tried=tried)
+
+
+def _optimism(legs: LegRisks, schedule, certified: Certified) -> float:
+    """The certified risk of `schedule` over the legs' estimate of it, at least 1 (1 where either is 0)."""
+    estimate = 1.0 - estimated_success(legs, schedule)
+    if estimate <= 0.0 or certified.risk.p_fail <= 0.0:
+        return 1.0
+    return max(1.0, certified.risk.p_fail / estimate)
 
 
 def _fewest_within(dp, budget: float, attempt, tried: list) -> int | None:

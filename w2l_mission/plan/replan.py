@@ -78,7 +78,9 @@ class ReplanPolicy:
         self.name = "re-planning"
         self.prior_legs = legs
         self.legs = legs             # what the schedule it flies was solved on: the prior's, then each fix's posterior
-        self.budget = float(c_hat)
+        # on the legs' scale: they are optimistic by `optimism` on this route (the DP's independent legs), and a
+        # budget compared with them as it is would drop fixes the certified schedule needs
+        self.budget = float(c_hat) / max(1.0, float(legs.optimism))
         self.flying = SchedulePolicy(schedule)
         self.leg_from = 0            # the decision point of the last fix (the start before the first)
         self.surfaced_at = 0         # where the dead-reckoned position was when the vehicle surfaced
