@@ -8,7 +8,8 @@ the route from the decision point the fix put it at: the fewest fixes whose esti
 left. `spent` is the leg's risk as the same leg risks estimate it, r(last fix -> the point where it surfaced), so
 that the charge and the tails are on one scale: the tail of the schedule it flies is then still within the
 budget left, and a re-solve departs from it only where the fix put the vehicle elsewhere than planned or the
-budget has room to spare.
+budget has room to spare. The budget starts on that scale too: c_hat over the legs' optimism (the certified
+risk of the optimum over their estimate of it), else the DP's optimism would pass for room to spare.
 
 The posterior after a fix: without a learning navigator and where a fix teaches nothing, the vehicle's state
 after a fix is a fresh start at the fix (the errors drawn anew), so the legs from a fix at point p are the leg
