@@ -339,3 +339,26 @@ def test_an_interrupt_an_extension_turns_into_its_own_error_still_ends_in_one_li
     assert cli.main(["grid", "stt", "-o", "unused"]) == 128 + signal.SIGTERM
     err = capsys.readouterr().err
     assert err.strip() == "w2l grid: interrupted (SIGTERM)", err
+
+
+def test_an_interrupt_that_a_c_extensions_import_turned_into_an_import_error_ends_as_the_interrupt(
+        monkeypatch, capsys):
+    """numpy's C import of datetime, interrupted, fails as an ImportError: with a signal received that is the
+    interrupt (exit 128 + n, one line); without one it is a real import failure and propagates."""
+    from w2l_mission import cli, signals
+
+    def interrupted_import(argv):
+        signals._received.append(signal.SIGINT)
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_import)
+    assert cli.main(["plan", "missions/stt.toml", "-o", "unused"]) == 128 + signal.SIGINT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "SIGINT" in err and "Traceback" not in err
+
+    def broken_import(argv):
+        raise ImportError("no module named numpy")
+
+    monkeypatch.setattr(cli, "build_parser", broken_import)
+    with pytest.raises(ImportError):
+        cli.main(["plan", "missions/stt.toml", "-o", "unused"])

@@ -122,6 +122,13 @@ def main(argv: list[str] | None = None) -> int:
         if watchdog is not None:
             watchdog.finished()
         return signals.announce(command, exc)
+    except ImportError:
+        # an interrupt inside a C extension's import comes out as that import's failure (numpy's, of datetime)
+        if not signals.received():
+            raise
+        if watchdog is not None:
+            watchdog.finished()
+        return signals.announce(command, signals.Interrupted(signals.received()))
     finally:
         if watchdog is not None:
             watchdog.close()
