@@ -2,6 +2,7 @@
 budget allocated along the mission", `plan/allocation.py`)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -143,11 +144,12 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
     class _Optimum:
         schedule = [3]
 
-    _Optimum.legs = _Optimum.reference_legs = legs
+    _Optimum.legs = legs
+    _Optimum.reference_legs = replace(legs)   # counted on the search's model: what the reference re-plans on
     asked = default_params("cc-pomcp")    # the product's default allocates
     assert asked.search.budget_allocation == "reference" and asked.rewards.r_fail == 0.0
     made = allocated_planners(auv, "cc-pomcp", asked, _Optimum())()
-    assert isinstance(made.reference, ReferenceAllocation)
+    assert isinstance(made.reference, ReferenceAllocation) and made.reference.legs is _Optimum.reference_legs
     whole = asked.with_changes(budget_allocation="whole")
     assert allocated_planners(auv, "cc-pomcp", whole, _Optimum()) is None
     assert allocated_planners(auv, "pomcp", asked, _Optimum()) is None
