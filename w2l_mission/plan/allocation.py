@@ -13,10 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from w2l_mission.params import allocates_budget
-from w2l_mission.plan.optimal import LegRisks, Optimum
+from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, LegRisks, Optimum, find_optimum
 from w2l_mission.plan.replan import best_tail
+from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.layout import FIXED
 from w2l_mission.problems.auv.policies import NO_FIX, scheduled_action
+from w2l_mission.sim.run import default_max_steps, run_scenario
 from w2l_mission.solver.planner import OnlinePlanner
 
 
@@ -113,10 +115,6 @@ def mission_optimum(scenario, params, seed: int) -> tuple[object, Optimum]:
     """(the model, the optimal fixed schedule) of `scenario` for CC-POMCP's `params`, planned with `seed` and
     `w2l plan`'s settings: what an allocating CC-POMCP is guided by where no plan gave it one (`w2l run`,
     the study). Once per process for a scenario, seed and parameters."""
-    from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, find_optimum
-    from w2l_mission.problems.auv import build_auv_model
-    from w2l_mission.sim.run import default_max_steps
-
     key = (id(scenario), int(seed), repr(params))
     if key not in _OPTIMA:
         auv = build_auv_model(scenario, params)
@@ -133,19 +131,14 @@ def mission_optimum(scenario, params, seed: int) -> tuple[object, Optimum]:
 def run_allocated(scenario, auv, optimum: Optimum, planner: str, params, *, seed: int, max_steps: int | None = None,
                   keep_particles: bool = False):
     """One run of CC-POMCP with its budget allocated by `optimum` (`mission_optimum`, or a plan's)."""
-    from w2l_mission.sim.run import RunOptions, default_max_steps, run_model
-
-    limit = default_max_steps(auv.n_points, scenario.model) if max_steps is None else int(max_steps)
-    return run_model(auv, planner=planner, params=params, seed=seed, max_steps=limit,
-                     policy=allocated_planners(auv, planner, params, optimum)(),
-                     options=RunOptions(name=getattr(scenario, "name", ""), keep_particles=keep_particles))
+    return run_scenario(scenario, planner, seed=seed, params=params, max_steps=max_steps,
+                        keep_particles=keep_particles, auv=auv,
+                        policy=allocated_planners(auv, planner, params, optimum)())
 
 
 def run_planner(scenario, planner: str, params, *, seed: int, max_steps: int | None = None, reference_seed: int = 0):
     """One run of any planner on `scenario` (`sim.run.run_scenario`), a CC-POMCP that allocates its budget by
     the mission's optimal fixed schedule planned with `reference_seed` first (`mission_optimum`)."""
-    from w2l_mission.sim.run import run_scenario
-
     if not allocates_budget(planner, params):
         return run_scenario(scenario, planner, seed=seed, params=params, max_steps=max_steps)
     auv, optimum = mission_optimum(scenario, params, reference_seed)

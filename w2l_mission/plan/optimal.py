@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
-from functools import partial
+from functools import cached_property, partial
 from typing import NamedTuple
 
 import numpy as np
@@ -482,17 +482,12 @@ class Optimum:
     tried: list[dict] = field(default_factory=list)   # the k tried, in order, with their verdicts
     # the leg passes on the search's own model (`search_sim_step`) where it is not the simulator's, to fly
     search_passes: Callable[[], LegRisks] | None = field(default=None, repr=False, compare=False)
-    _flown: dict = field(default_factory=dict, repr=False, compare=False)
 
-    @property
+    @cached_property
     def reference_legs(self) -> LegRisks:
         """The leg risks a reference for the search's budget re-plans on, counted as the search counts risk:
         `legs`, or the passes on the search's own model (flown once, when first asked for)."""
-        if self.search_passes is None:
-            return self.legs
-        if "legs" not in self._flown:
-            self._flown["legs"] = self.search_passes()
-        return self._flown["legs"]
+        return self.legs if self.search_passes is None else self.search_passes()
 
     @property
     def fixes(self) -> int | None:

@@ -228,21 +228,24 @@ def _land(f: _Flight, options: RunOptions) -> RunRecord:
 
 def run_scenario(scenario, planner: str = "cc-pomcp", seed: int = 0, params: PlannerParams | None = None,
                  keep_particles: bool = False, max_steps: int | None = None, nominal: bool = False,
-                 progress=None) -> RunRecord:
+                 progress=None, auv=None, policy: Policy | None = None) -> RunRecord:
     """One run on a `w2l_mission.scenario.Scenario` under its navigation model, with the mission's
-    parameters for `planner` unless `params` is given (the paper's where the mission has none)."""
+    parameters for `planner` unless `params` is given (the paper's where the mission has none), on `auv`
+    (the scenario's model built for the parameters where None) and by `policy` where one is given (as
+    `run_model`)."""
     from w2l_mission.problems.auv import build_auv_model
 
     if params is None:
         mission_params = getattr(scenario, "planners", None) or {}
         params = mission_params.get(planner) if isinstance(mission_params, Mapping) else None
     params = resolve_params(planner, params)
-    auv = build_auv_model(scenario, params)
+    auv = build_auv_model(scenario, params) if auv is None else auv
     model = getattr(scenario, "model", None) or ModelParams()
     limit = default_max_steps(auv.n_points, model) if max_steps is None else int(max_steps)
     options = RunOptions(nominal=nominal, keep_particles=keep_particles, name=getattr(scenario, "name", ""),
                          progress=progress)
-    return run_model(auv, planner=planner, params=params, seed=seed, max_steps=limit, options=options)
+    return run_model(auv, planner=planner, params=params, seed=seed, max_steps=limit, policy=policy,
+                     options=options)
 
 
 __all__ = ["RunRecord", "RunOptions", "run_once", "run_model", "run_scenario", "resolve_params",

@@ -12,7 +12,8 @@ from w2l_mission.plan.allocation import mission_optimum, run_allocated
 from w2l_mission.plan.optimal import Optimum
 from w2l_mission.plan.replan import ReplanPolicy
 from w2l_mission.problems.auv.policies import SchedulePolicy
-from w2l_mission.sim.run import RunOptions, default_max_steps, run_model
+from w2l_mission.sim.run import run_scenario
+
 
 def planned(env: str, scenario, params, seed: int) -> tuple[object, Optimum]:
     """(the model, the optimal fixed schedule) of `env` for `params` (CC-POMCP's), planned with `seed`, once
@@ -48,6 +49,5 @@ def run_schedule(task, scenario, keep_particles: bool = False):
         policy = SchedulePolicy(optimum.schedule)
     else:
         policy = ReplanPolicy(optimum.legs, optimum.schedule, float(task.params.search.c_hat))
-    return run_model(auv, planner=task.planner, params=task.params, seed=task.seed,
-                     max_steps=default_max_steps(auv.n_points, scenario.model), policy=policy,
-                     options=RunOptions(name=getattr(scenario, "name", ""), keep_particles=keep_particles))
+    return run_scenario(scenario, task.planner, seed=task.seed, params=task.params, keep_particles=keep_particles,
+                        auv=auv, policy=policy)
