@@ -157,35 +157,92 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
     assert math.isclose(made.mission_c_hat, 0.10)
 
 
-def _searched(action, q_r, q_c, se, lam=10.0):
+def _searched(action, q_r, q_c, se, lam=10.0, cautious=None):
     return Decision(action, action, action, 1.0, lam, 0.05, 100, np.array([60, 40]), np.array(q_r, float),
-                    np.array(q_c, float), np.array(se, float))
+                    np.array(q_c, float), np.array(se, float), np.array(q_c if cautious is None else cautious, float))
 
 
-def test_the_reference_decides_unless_the_search_shows_better_within_its_budget():
-    """`guided`: agreeing, the search's decision stands; disagreeing, it stands only where its action's
-    Q_R - lambda Q_C beats the reference's by nu standard errors of both and its Q_C is within the budget."""
+def test_the_reference_is_solved_again_where_the_vehicle_passed_its_fix_without_taking_it(channel_legs):
+    """A vehicle that flew past the reference's next fix (the search found it over its share) re-solves the DP
+    from where it is, on the legs from its belief there; on every other step the reference stays as it was."""
+    auv, legs = channel_legs
+    asked = []
+
+    def departed(belief, here, current):
+        asked.append(here)
+        assert current is legs   # no fix yet: the legs it was solved on are the prior's
+        risk = np.array(legs.risk)
+        risk[here] = np.nan
+        risk[here, here + 1:] = legs.risk[0, 1:legs.risk.shape[0] - here]   # as if from a fix at `here`
+        return replace(legs, risk=risk)
+
+    allocation = ReferenceAllocation(legs, departed)
+    budget = 0.10
+    allocation.share(None, _view(auv, 0, False), 8, budget)
+    first = allocation.schedule[0]
+    for p in range(1, first + 1):
+        allocation.share(None, _view(auv, p, False), 8, budget)
+    assert asked == []
+    allocation.share(None, _view(auv, first + 1, False), 8, budget)   # past the fix, not fixed
+    assert asked == [first + 1] and allocation.replanned_at == first + 1
+    assert allocation.schedule and min(allocation.schedule) > first + 1
+    allocation.share(None, _view(auv, first + 2, False), 8, budget)
+    assert asked == [first + 1]
+
+
+def test_legs_from_a_belief_without_a_fix_fly_on_from_where_it_is(channel_legs):
+    """`belief_leg_risks` from the executions of the start's own pass flown on to decision point k, unfixed: its
+    r(k -> end) is the start's r(0 -> end) given survival to k, within the Monte-Carlo error, and above the
+    legs' r(k -> end) from a fix at k (the error carried is not reset); the other rows are kept."""
+    from w2l_mission.plan.optimal import belief_leg_risks
+    from w2l_mission.problems.auv.layout import ACTIVE, STATUS
+
+    auv, legs = channel_legs
+    k, last = 3, legs.risk.shape[0] - 1
+    states = auv.initial_states(4000, np.random.default_rng(5))
+    seed_numba(6)
+    for state in states:
+        while state[STATUS] == ACTIVE and auv.progress(state, auv.mi, auv.mf) < k:
+            auv.sim_step(state, MOVE, auv.mi, auv.mf)
+    alive = states[states[:, STATUS] == ACTIVE]
+    failed_before = 1.0 - len(alive) / len(states)
+    again = belief_leg_risks(auv, legs, alive, k, step=auv.search_sim_step)
+    given = (legs.risk[0, last] - failed_before) / (1.0 - failed_before)
+    error = 4.0 * math.sqrt(given * (1.0 - given) * (1.0 / legs.runs + 1.0 / len(states)))
+    assert abs(again.risk[k, last] - given) <= error, (again.risk[k, last], given)
+    assert again.risk[k, last] > legs.risk[k, last] + error
+    np.testing.assert_array_equal(np.delete(again.risk, k, axis=0), np.delete(legs.risk, k, axis=0))
+
+
+def test_the_reference_decides_whatever_the_search_values_within_the_look_aheads_budget():
+    """`guided`: agreeing, the search's decision stands; disagreeing, the reference's action is played, outright,
+    however far the search's Q_R - lambda Q_C puts its own action ahead: the look-ahead cannot see what a fix
+    buys after its end (docs/DESIGN.md, "The budget allocated along the mission")."""
     agree = _searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.1, 0.1])
-    assert guided(agree, MOVE, 1.0, 0.05) is agree
-    # move is 3 - 10 * 0.04 = 2.6 better than the reference's localize, far beyond 2 x 0.5: it stands
-    clear = _searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.5, 0.5])
-    assert guided(clear, LOCALIZE, 1.0, 0.05).action == MOVE
-    # the same lead inside the noise (standard errors 2): the reference's fix is played, outright
-    noisy = guided(_searched(MOVE, [0.0, -3.0], [0.04, 0.0], [2.0, 2.0]), LOCALIZE, 1.0, 0.05)
-    assert (noisy.action, noisy.a_lo, noisy.a_hi, noisy.p_lo, noisy.mixed) == (LOCALIZE, LOCALIZE, LOCALIZE, 1.0, False)
-    # better on value but over the look-ahead's budget: the reference's
-    assert guided(_searched(MOVE, [0.0, -3.0], [0.06, 0.0], [0.1, 0.1], lam=1.0), LOCALIZE, 1.0, 0.05).action == LOCALIZE
+    assert guided(agree, MOVE, 0.05) is agree
+    # skipping the reference's fix is 3 - 10 * 0.04 = 2.6 better by the search's values, far beyond their noise
+    skip = guided(_searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.5, 0.5]), LOCALIZE, 0.05)
+    assert (skip.action, skip.a_lo, skip.a_hi, skip.p_lo, skip.mixed) == (LOCALIZE, LOCALIZE, LOCALIZE, 1.0, False)
+    # a fix the reference does not make, better by 10 * 0.04 - 3 = 1 with small errors: the reference's move
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.4, 0.0], [0.1, 0.1], cautious=[0.04, 0.0]), MOVE,
+                  0.05).action == MOVE
 
 
 def test_the_reference_is_not_played_where_the_search_finds_it_over_the_look_aheads_budget():
-    """The constraint before the reference: where the search's own estimate puts the reference's action over the
-    look-ahead's budget and its own choice is cheaper, the search's choice stands, even inside the noise."""
+    """The constraint before the reference: where even the most cautious continuation the search knows puts the
+    reference's action over the look-ahead's budget, and its own choice is cheaper, the search's choice stands."""
     over = _searched(LOCALIZE, [0.0, -3.0], [0.07, 0.03], [2.0, 2.0])
-    assert guided(over, MOVE, 1.0, 0.05) is over
-    # within the budget, the same noisy lead for the fix is not enough: the reference's move is played
-    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.04, 0.03], [2.0, 2.0]), MOVE, 1.0, 0.05).action == MOVE
+    assert guided(over, MOVE, 0.05) is over
+    # within the budget: the reference's move is played
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.04, 0.03], [2.0, 2.0]), MOVE, 0.05).action == MOVE
+    # over the budget under the policy's multiplier, but a more cautious continuation of the reference's move (a
+    # fix at the next point) keeps within it: the reference's move is played
+    followed = _searched(LOCALIZE, [0.0, -3.0], [0.07, 0.03], [2.0, 2.0], cautious=[0.04, 0.03])
+    assert guided(followed, MOVE, 0.05).action == MOVE
+    # a fix of the reference's whose surfacing is itself over the budget, and the search's move cheaper: the move
+    assert guided(_searched(MOVE, [0.0, -3.0], [0.03, 0.08], [2.0, 2.0]), LOCALIZE, 0.05).action == MOVE
     # over the budget but no cheaper than the reference's action: nothing to gain, the reference decides
-    dear = guided(_searched(MOVE, [0.0, -3.0], [0.09, 0.08], [2.0, 2.0]), LOCALIZE, 1.0, 0.05)
+    dear = guided(_searched(MOVE, [0.0, -3.0], [0.09, 0.08], [2.0, 2.0]), LOCALIZE, 0.05)
     assert dear.action == LOCALIZE
 
 

@@ -268,8 +268,9 @@ def test_after_a_fix_that_says_small_scale_it_drops_fixes_and_for_a_large_scale_
 
 
 def test_the_allocations_reference_is_re_planned_on_the_belief_after_a_fix(scale_channel):
-    """`ReferenceAllocation` (cc-pomcp-allocated's reference) after the same first fix: a belief that says scale 1
-    plans fewer fixes than one that says 4, on the same budget; before any fix it plans on the prior's legs."""
+    """`ReferenceAllocation` (cc-pomcp's reference) after the same first fix: a belief that says scale 1 plans
+    fewer fixes than one that says 4, on the same budget; before any fix it plans on the prior's legs, its budget
+    on their scale (over their optimism), as the re-planner's."""
     from w2l_mission.plan.allocation import ReferenceAllocation, schedule_from
     from w2l_mission.problems.auv.layout import ACTIVE, FIXED, STATUS
     from w2l_mission.problems.auv.policies import VehicleView
@@ -287,7 +288,8 @@ def test_the_allocations_reference_is_re_planned_on_the_belief_after_a_fix(scale
         allocation = ReferenceAllocation(optimum.legs)
         belief = particles_of_scale(auv, scale)
         allocation.share(belief, view(0, False), 8, 0.05)
-        assert allocation.schedule == schedule_from(optimum.legs, 0, 0.05)   # the start: the prior's legs
+        # the start: the prior's legs
+        assert allocation.schedule == schedule_from(optimum.legs, 0, 0.05 / optimum.legs.optimism)
         allocation.share(belief, view(first, True), 8, 0.05)
         assert allocation.replanned_at == first
         planned.append(allocation.schedule)

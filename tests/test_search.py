@@ -353,7 +353,8 @@ def test_planner_budget_update_uses_the_played_actions_probability_and_the_other
     planner = OnlinePlanner(problem, paper_params("cc-pomcp").with_changes(simulations=10))
     q_c = np.array([0.3, 0.02])
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
-                 root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2))
+                 root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2),
+                 root_qc_cautious=q_c)
     assert d.mixed and d.p_played == 0.75 and d.other == LOCALIZE
     planner.observe(d, Outcome(0.0, 0.0))
     assert planner.c_hat == pytest.approx((0.1 - 0.25 * 0.02) / (0.9 * 0.75))
@@ -508,6 +509,28 @@ def test_greedy_root_values_replace_the_subtrees_exploration_by_its_best_action_
     greedy_root_values(_hand_tree(node_n, n_ha, q_r1, q_c, edge_head, edge_child, edge_next), 2, 0b10, gamma, 200.0,
                        out_r, out_c)
     assert out_r[0] == pytest.approx(np.mean([2 + g for g in [10, 10, 10, 10, 6]]), rel=1e-12)
+
+
+def test_the_cautious_costs_are_the_greedy_values_at_lambda_max_and_never_above_the_policys():
+    """`root_qc_cautious`: each root action's Q_C with the tree below it played greedily for lambda_max. A larger
+    multiplier never picks a costlier best action at any node (the Lagrangian's argmax), so these are at most
+    the Q_C the policy was computed from, and less where the policy's multiplier leaves a risk that the tree
+    knows a fix avoids: without a failure price (the product's rewards), a belief spread over three rows next
+    to land."""
+    params = default_params("cc-pomcp").with_changes(simulations=1000, c_hat=0.05, budget_allocation="whole")
+    problem = _small_model(params).problem()
+    lower = 0
+    for seed, cell in ((3, (2, 1)), (3, (3, 2)), (4, (3, 2))):
+        planner = OnlinePlanner(problem, params)
+        roots = _roots(cell)
+        roots[::3, 0] += 1
+        roots[1::3, 0] -= 1
+        seed_numba(seed)
+        d = planner.decide(roots)
+        visited = d.root_n > 0
+        assert (d.root_qc_cautious[visited] <= d.root_qc[visited] + 1e-12).all()
+        lower += int((d.root_qc_cautious[visited] < d.root_qc[visited] / 2).any())
+    assert lower >= 2
 
 
 def test_lambda_is_not_updated_where_the_root_has_no_choice():

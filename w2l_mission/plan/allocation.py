@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from w2l_mission.params import allocates_budget
-from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, LegRisks, Optimum, find_optimum
+from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, LegRisks, Optimum, belief_leg_risks, find_optimum
 from w2l_mission.plan.replan import best_tail
 from w2l_mission.problems.auv import build_auv_model
 from w2l_mission.problems.auv.layout import FIXED
@@ -27,22 +27,35 @@ class ReferenceAllocation:
     `solver.planner.Reference`), for one run: after every fix, the DP over the leg risks is solved again from
     the fix's decision point with the budget that is left (open-loop feedback), on the legs as the belief after
     the fix sees them (`LegRisks.posterior`: the prior's where a fix teaches nothing), and its schedule's risk
-    profile is the allocation until the next fix."""
+    profile is the allocation until the next fix. Where the vehicle has passed one of the reference's fixes
+    without taking it (the search found it over the share), the DP is solved again from where the vehicle is,
+    on the legs from its belief there (`departed`, `plan.optimal.belief_leg_risks`; None: not re-solved)."""
 
-    def __init__(self, legs: LegRisks):
+    def __init__(self, legs: LegRisks, departed=None):
         self.legs = legs
+        self.departed = departed   # (belief, here, current legs) -> the legs with the row from the belief at here
         self.schedule: list[int] = []              # the current reference's fixes after `replanned_at`
         self.remaining: np.ndarray | None = None   # the current reference's risk after each decision point
         self.replanned_at: int | None = None
+        self.current = legs                        # the legs the current reference was solved on
 
     def _replan(self, belief, state, budget: float) -> None:
         here = max(int(state.progress), 0)
-        if self.remaining is None or (state.state[FIXED] > 0 and here != self.replanned_at):
+        fixed = state.state[FIXED] > 0 and here != self.replanned_at
+        if self.remaining is None or fixed:
             # at the start, before any fix, the prior's own legs
-            legs = self.legs.posterior(belief, here) if state.state[FIXED] > 0 else self.legs
-            self.schedule = schedule_from(legs, here, budget)
-            self.remaining = remaining_risk(legs, here, self.schedule)
-            self.replanned_at = here
+            self.current = self.legs.posterior(belief, here) if state.state[FIXED] > 0 else self.legs
+            self._solve(self.current, here, budget)
+        elif self.departed is not None and any(self.replanned_at < f < here for f in self.schedule):
+            # the vehicle passed a fix of the reference's without taking it: solved again from where it is
+            self._solve(self.departed(belief, here, self.current), here, budget)
+
+    def _solve(self, legs: LegRisks, here: int, budget: float) -> None:
+        # on the legs' scale, as the re-planning baseline's budget: the DP's independent legs are optimistic
+        # by `optimism` on this route, which would otherwise pass for room to spare
+        self.schedule = schedule_from(legs, here, budget / max(1.0, float(legs.optimism)))
+        self.remaining = remaining_risk(legs, here, self.schedule)
+        self.replanned_at = here
 
     def action(self, belief, state, budget: float) -> int:
         """What the reference does now: localize where the vehicle has reached its next fix (or cannot move)."""
@@ -100,7 +113,13 @@ def allocated_planners(auv, planner: str, params, optimum: Optimum | None):
     if not allocates_budget(planner, params) or optimum is None:
         return None
     legs = optimum.reference_legs
-    return lambda: OnlinePlanner(auv.problem(), params, reference=ReferenceAllocation(legs))
+
+    def departed(belief, here, current):
+        # flown as the reference's legs are: on the search's own model
+        return belief_leg_risks(auv, current, belief, here, step=auv.search_sim_step,
+                                saturation=optimum.legs.saturation, max_steps=optimum.legs.max_steps)
+
+    return lambda: OnlinePlanner(auv.problem(), params, reference=ReferenceAllocation(legs, departed))
 
 
 # the certification's executions and the leg passes' of the reference: `w2l plan`'s defaults

@@ -45,6 +45,7 @@ from w2l_mission.solver.interface import SIMULATOR_T, STATE_DTYPE, entry_point
 # Leg passes use their own streams, apart from the plan's, so that adding the optimum changes no other number.
 LEG_STREAM = 2
 POSTERIOR_STREAM = 3   # the passes re-simulated from a belief after a fix (`posterior_leg_risks`)
+DEPARTURE_STREAM = 4   # the pass from a belief that left its schedule (`belief_leg_risks`)
 WITHIN, OVER, UNDECIDED = "within", "over", "undecided"
 DEFAULT_MAX_RUNS = 64_000   # 64 x the default --runs; on St. Thomas about 1 s of simulation
 
@@ -293,21 +294,23 @@ def _passes(one_pass, starts_at: list[int], threads: int) -> None:
         list(pool.map(one_pass, starts_at))
 
 
-def _leg_pass(auv, settings, starts: np.ndarray, i: int, pass_seed: int, row: np.ndarray) -> int:
-    """`leg_risks`' pass of the executions `starts` (one per run) from a fix at i (the start, 0, without one):
+def _leg_pass(auv, settings, starts: np.ndarray, i: int, pass_seed: int, row: np.ndarray, from_fix: bool = True) -> int:
+    """`leg_risks`' pass of the executions `starts` (one per run) from a fix at i (the start, 0, without one;
+    without one either where not `from_fix`: the executions fly on from the states they are in):
     r(i -> j) written into `row` (indexed by j); returns the last decision point it reached."""
     simulator, max_steps, saturation = settings
     n_points = row.shape[0]
     last = n_points - 1
     runs = starts.shape[0]
-    if i > 0:
+    from_fix = from_fix and i > 0
+    if from_fix:
         starts = np.ascontiguousarray(auv.fixed_at(starts, i), STATE_DTYPE)
     states, furthest = np.empty_like(starts), np.zeros(runs, np.int64)
     steps, live = np.zeros(runs, np.int64), np.zeros(runs, np.bool_)
     travel, surfacing, ends = np.zeros(n_points + 1, np.int64), np.zeros(n_points, np.int64), np.zeros(1, np.int64)
     # each call seeds the compiled stream of its own thread (numba's is per thread): the same numbers
     # whatever the number of threads
-    _setup(simulator, starts, states, furthest, live, pass_seed, i > 0)
+    _setup(simulator, starts, states, furthest, live, pass_seed, from_fix)
     window, stop, widening = FIRST_WINDOW if saturation < 1.0 else last, i, 0
     while True:
         stop = min(last, i + window)
@@ -356,6 +359,23 @@ def posterior_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *
     _passes(one_pass, [int(here), *(c for c in legs.candidates if c > here)], threads)
     return LegRisks(risk=risk, candidates=legs.candidates, runs=legs.runs, seed=legs.seed,
                     reach=dict(sorted(reach.items())), optimism=legs.optimism)
+
+
+def belief_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *, step=None,
+                     saturation: float = 1.0, max_steps: int = 0) -> LegRisks:
+    """`legs` with the row from `here` flown from the belief's `particles` as they are, without a fix: where a
+    vehicle that left its schedule stands, r(here -> j) of the tails that start from it."""
+    n_points = legs.risk.shape[0]
+    risk = np.array(legs.risk)
+    settings = (simulator_of(auv, step), step_limit(n_points, max_steps), saturation)
+    particles = np.ascontiguousarray(particles, STATE_DTYPE)
+    draw = np.random.default_rng(np.random.SeedSequence([int(legs.seed), DEPARTURE_STREAM, int(here)]))
+    starts = np.ascontiguousarray(particles[draw.integers(0, len(particles), int(legs.runs))])
+    pass_seed = int(np.random.SeedSequence([int(legs.seed), DEPARTURE_STREAM, int(here), 1]).generate_state(1)[0])
+    risk[here] = np.nan
+    reach = dict(legs.reach or {})
+    reach[int(here)] = _leg_pass(auv, settings, starts, int(here), pass_seed, risk[here], from_fix=False)
+    return replace(legs, risk=risk, reach=dict(sorted(reach.items())))
 
 
 def optimal_schedules(legs: LegRisks, max_fixes: int | None = None, *, budget: float | None = None,

@@ -127,13 +127,16 @@ class Decision:
     root_qr: np.ndarray = field(repr=False)
     root_qc: np.ndarray = field(repr=False)
     root_se: np.ndarray = field(repr=False)   # the mixture's tolerance width per action (a standard error)
+    # Q_C under the most cautious continuation the tree holds (its greedy values for lambda_max): whether the
+    # action can be followed by steps that keep within a budget, which Q_C under the policy's multiplier does not say
+    root_qc_cautious: np.ndarray = field(repr=False)
 
     @classmethod
     def only(cls, action: int) -> Decision:
         """A decision taken without a search (a static policy's): `action`, with probability 1."""
         action = int(action)
         return cls(action, action, action, 1.0, 0.0, math.nan, 0, np.zeros(0, np.int64), _no_values(),
-                   _no_values(), _no_values())
+                   _no_values(), _no_values(), _no_values())
 
     @property
     def mixed(self) -> bool:

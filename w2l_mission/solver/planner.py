@@ -77,21 +77,20 @@ class Reference(Protocol):
         """The reference's action now."""
 
 
-def guided(decision: Decision, reference_action: int, nu: float, c_hat: float) -> Decision:
-    """The search's decision where it agrees with the reference, where its own estimate puts the reference's
-    action over the look-ahead's budget `c_hat` and its choice is cheaper (the constraint comes first), or
-    where it shows its own action better by more than nu standard errors of both estimates (of Q_R - lambda
-    Q_C) within that budget; else the reference's action, played outright. Where the search cannot tell its
-    choice from the reference's, the reference, which sees the whole mission, decides (safe policy
-    improvement over a baseline)."""
+def guided(decision: Decision, reference_action: int, c_hat: float) -> Decision:
+    """The reference's action, played outright, unless the search finds it over the look-ahead's budget `c_hat`
+    even when followed by the most cautious steps the tree knows (its Q_C for lambda_max) and the search's own
+    choice is cheaper: then the search's decision stands, since the constraint comes first. Where they agree,
+    the search's decision.
+
+    The search does not overrule the reference on value (docs/DESIGN.md, "The budget allocated along the
+    mission"): its look-ahead counts a fix the same wherever it falls within it and nothing beyond its end, so
+    by its values a fix now beats the same fix later, and no fix beats one that pays off after the look-ahead;
+    the reference sees the whole mission."""
     a, ref = decision.action, int(reference_action)
     if a == ref or decision.root_qr.shape[0] <= max(a, ref) or decision.root_n[ref] == 0:
         return decision
-    if decision.root_qc[ref] > c_hat and decision.root_qc[a] < decision.root_qc[ref]:
-        return decision   # the constraint first: the reference's action would overspend the look-ahead's share
-    value = decision.root_qr - decision.lam * decision.root_qc
-    margin = nu * (decision.root_se[a] + decision.root_se[ref])
-    if value[a] > value[ref] + margin and decision.root_qc[a] <= c_hat:
+    if decision.root_qc_cautious[ref] > c_hat and decision.root_qc[a] < decision.root_qc[ref]:
         return decision
     return replace(decision, action=ref, a_lo=ref, a_hi=ref, p_lo=1.0)
 
@@ -100,7 +99,8 @@ class OnlinePlanner:
     """POMCP or CC-POMCP over a `Problem`; keeps lambda and the budget c_hat from one real step to the next.
 
     With a `reference` (CC-POMCP), `mission_c_hat` is the whole remaining mission's budget, each search is given
-    its look-ahead's share of it and the reference's action stands unless the search shows better (`guided`);
+    its look-ahead's share of it and the reference's action stands unless the search finds it over that share
+    (`guided`);
     without one, the search is given the whole of it."""
 
     def __init__(self, problem: Problem, params: PlannerParams, source: str = "planner",
@@ -139,8 +139,8 @@ class OnlinePlanner:
             constrained=self.constrained, lam_max=lam_bound, alpha=p.alpha,
             schedule=LAMBDA_SCHEDULES[p.lambda_step], nu=p.nu,
             tolerance=TOLERANCES[p.mixture_tolerance], greedy=p.root_values == "greedy")
-        self._root = RootValues(np.zeros(problem.n_actions, np.int64), np.zeros(problem.n_actions, np.float64),
-                                np.zeros(problem.n_actions, np.float64), np.zeros(problem.n_actions, np.float64))
+        self._root = RootValues(np.zeros(problem.n_actions, np.int64),
+                                *(np.zeros(problem.n_actions, np.float64) for _ in range(4)))
         self._search = entry_point(search, SEARCH_SIG)
 
     @property
@@ -165,11 +165,10 @@ class OnlinePlanner:
         self.lam = lam
         root = self._root
         decision = Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                            root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy())
+                            root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy(), root.q_c_cautious.copy())
         if self.reference is None:
             return decision
-        return guided(decision, self.reference.action(belief, state, self.mission_c_hat),
-                      float(self.params.search.nu), self.c_hat)
+        return guided(decision, self.reference.action(belief, state, self.mission_c_hat), self.c_hat)
 
     def observe(self, decision: Decision, outcome: Outcome) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).

@@ -362,9 +362,13 @@ class RootValues(NamedTuple):
     q_r: np.ndarray
     q_c: np.ndarray
     se: np.ndarray
+    # Q_C under the most cautious policy the tree holds below each action (its greedy values for lam_max):
+    # whether any continuation of the action keeps within the budget, which the values at the policy's own
+    # multiplier do not say
+    q_c_cautious: np.ndarray
 
 
-ROOT_T = types.NamedTuple((types.int64[::1],) + (types.float64[::1],) * 3, RootValues)
+ROOT_T = types.NamedTuple((types.int64[::1],) + (types.float64[::1],) * 4, RootValues)
 
 # The search's outcome: a decision, or why none was possible (then no action is returned: -1).
 DECIDED, NO_LEGAL_ACTION, NOT_SIMULATED = 0, 1, 2
@@ -693,6 +697,7 @@ def _root_policy(tree, n_nodes, settings, update_lam, lam, c_hat, root):
                       cost_err)
 
     if constrained:
+        root_values_at(tree, n_nodes, settings, lam_max, np.zeros(n_actions, np.float64), root.q_c_cautious)
         lo, hi, p = root_mixture(n_ha[0], root.q_r, root.q_c, root_legal, policy_lam, c_hat, settings.nu, root.se,
                                  cost_err, lam_width)
         action = draw_from_mixture(lo, hi, p)
