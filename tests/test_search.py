@@ -17,7 +17,7 @@ from w2l_mission.problems.auv.layout import LOCALIZE, MOVE
 from w2l_mission.solver.interface import LEGAL_SIG, NO_OBSERVATION, ROLLOUT_SIG, STEP_SIG, Decision, Outcome, Problem
 from w2l_mission.solver.planner import NoDecision, OnlinePlanner, lambda_max
 from w2l_mission.solver.search import (
-    LAMBDA_CONSTANT, LAMBDA_HARMONIC, NOT_SIMULATED, SETTINGS_T, TOLERANCE_STDERR, _child_slot, borrowed, bracket_multiplier,
+    LAMBDA_CONSTANT, LAMBDA_HARMONIC, NOT_SIMULATED, SETTINGS_T, TOLERANCE_STDERR, _child_slot, bracket_multiplier,
     child_table_size, draw_from_mixture, greedy_root_values, new_tree, pack_settings, root_mixture, root_std_errs,
     seed_numba, ucb_select, ucb_tables, update_c_hat, update_lambda,
 )
@@ -35,21 +35,6 @@ def mix(n, q_r, q_c, mask, lam, c_hat, nu, se=None, cost_se=None, lam_width=0.0)
     zeros = np.zeros(len(n))
     return root_mixture(n, q_r, q_c, mask, lam, c_hat, nu, zeros if se is None else se,
                         zeros if cost_se is None else cost_se, lam_width)
-
-
-# --- the walk's borrowed views ------------------------------------------------------------------------
-@njit
-def _write_through_borrowed(array, value):
-    view = borrowed(array)
-    view[-1, 0] = value
-    return view.shape, view.strides, view[0, 1]
-
-
-def test_a_borrowed_view_is_the_array_itself():
-    owner = np.arange(12.0).reshape(4, 3)
-    shape, strides, first = _write_through_borrowed(owner, -7.0)
-    assert shape == owner.shape and strides == owner.strides and first == 1.0
-    assert owner[-1, 0] == -7.0   # written through the view
 
 
 @pytest.mark.parametrize("max_nodes", [1, 2, 9, 2001, 4096, 10_001])
@@ -637,7 +622,8 @@ def test_a_search_without_simulations_is_no_decision():
     simulation reached a legal action instead of returning one it never tried."""
     planner = _dead_end_planner("pomcp")
     settings = planner.settings._replace(simulations=0)
-    status, action, *_ = planner._search(planner._model, np.zeros((1, 1)), settings, 0.0, 1.0, planner._root)
+    status, action, *_ = planner._search(planner._model, np.zeros((1, 1)), settings, 0.0, 1.0, planner._root,
+                                         planner._tree)
     assert (status, action) == (NOT_SIMULATED, -1)
 
 

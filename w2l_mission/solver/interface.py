@@ -41,6 +41,13 @@ import numpy as np
 from numba import types
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
+# How a problem compiles the functions above (and any helper of theirs not inlined): without numba's reference
+# counting. They allocate nothing and keep no array they are given, and the search passes them arrays it holds
+# for the call; counted, every call would increment and decrement each array's count on entry and exit (a call
+# into the runtime each, even for the search's uncounted views): a fifth of a decision (docs/DESIGN.md,
+# "The planners"). Only arithmetic on references disappears, so the results are bit for bit the same.
+KERNEL_OPTIONS = {"cache": True, "nogil": True, "_nrt": False}
+
 STATE_DTYPE = np.float64
 STATE_T = types.float64[::1]
 MI_T = types.int64[::1]

@@ -24,7 +24,7 @@ from w2l_mission.solver.interface import (
 )
 from w2l_mission.solver.search import (
     DECIDED, LAMBDA_CONSTANT, LAMBDA_HARMONIC, NO_LEGAL_ACTION, SEARCH_SIG, TOLERANCE_STDERR, TOLERANCE_UCB,
-    GenerativeModel, RootValues, pack_settings, search, steps_cap, update_c_hat,
+    GenerativeModel, RootValues, new_tree, pack_settings, search, steps_cap, update_c_hat,
 )
 
 LAMBDA_SCHEDULES = {"constant": LAMBDA_CONSTANT, "harmonic": LAMBDA_HARMONIC}
@@ -141,6 +141,7 @@ class OnlinePlanner:
             tolerance=TOLERANCES[p.mixture_tolerance], greedy=p.root_values == "greedy")
         self._root = RootValues(np.zeros(problem.n_actions, np.int64), np.zeros(problem.n_actions, np.float64),
                                 np.zeros(problem.n_actions, np.float64), np.zeros(problem.n_actions, np.float64))
+        self._tree = new_tree(p.simulations + 1, problem.n_actions)
         self._search = entry_point(search, SEARCH_SIG)
 
     @property
@@ -158,7 +159,7 @@ class OnlinePlanner:
             self.c_hat = self.mission_c_hat * float(self.reference.share(belief, state, self.depth,
                                                                          self.mission_c_hat))
         status, action, a_lo, a_hi, p_lo, lam, nodes = self._search(self._model, particles, self.settings, self.lam,
-                                                                    self.c_hat, self._root)
+                                                                    self.c_hat, self._root, self._tree)
         if status != DECIDED:
             reason = _NO_DECISION_REASONS.get(status, "no simulation reached a legal action")
             raise NoDecision(f"no decision possible: {reason.format(state=particles[0].tolist())}")

@@ -2,9 +2,10 @@
 
 The search knows nothing about the AUV: a problem plugs in through `w2l_mission.solver.interface`.
 
-The compiled search takes records, not long lists of values (`search` six arguments): the problem's functions
-and arrays (`GenerativeModel`), the settings (`PackedSettings`, packed once per planner), the tree (`Tree`) and
-the root's outputs (`RootValues`), all named tuples, which numba reads field by field at no cost and caches.
+The compiled search takes records, not long lists of values (`search` seven arguments): the problem's functions
+and arrays (`GenerativeModel`), the settings (`PackedSettings`, packed once per planner), the root's outputs
+(`RootValues`) and the tree (`Tree`, kept by the planner from one search to the next), all named tuples, which
+numba reads field by field at no cost and caches.
 
 The tree is flat, preallocated arrays: each simulation adds at most one node, so `simulations + 1` nodes
 always suffice. Per node: N(h) and the legal-action mask; per (node, action): N(ha), Q_R, Q_C and the head
@@ -26,9 +27,7 @@ from __future__ import annotations
 from typing import NamedTuple, get_type_hints
 
 import numpy as np
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import njit, typeof, types
 
 from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, ROLLOUT_T, STATE_DTYPE, STEP_T
 
@@ -37,25 +36,6 @@ from w2l_mission.solver.interface import LEGAL_T, MF_T, MI_T, ROLLOUT_T, STATE_D
 def seed_numba(seed: int) -> None:
     """Seed numba's own random stream (separate from numpy's; one per thread), used by all compiled code."""
     np.random.seed(seed)
-
-
-@intrinsic
-def borrowed(typingctx, array):
-    """A view of `array` (same data, shape and strides) that carries no reference count (a null meminfo), for
-    arrays that something else keeps alive while the view is used: binding it costs no atomic operation."""
-    if not isinstance(array, types.Array):
-        return None
-
-    def codegen(context, builder, signature, args):
-        source = context.make_array(array)(context, builder, value=args[0])
-        view = context.make_array(array)(context, builder)
-        view.meminfo = cgutils.get_null_value(view.meminfo.type)
-        view.parent = cgutils.get_null_value(view.parent.type)
-        for name in ("nitems", "itemsize", "data", "shape", "strides"):
-            setattr(view, name, getattr(source, name))
-        return view._getvalue()
-
-    return array(array), codegen
 
 
 # --- the pieces of docs/DESIGN.md, "The planners" ---------------------------------------------------------------------
@@ -304,7 +284,10 @@ def pack_settings(**scalars) -> PackedSettings:
 
 
 class Tree(NamedTuple):
-    """The search tree (`new_tree`): per node, per (node, action), the children's lists and the walk's table."""
+    """The search tree (`new_tree`): per node, per (node, action), the children's lists and the walk's table.
+
+    A planner keeps one for all its searches (`clear_tree`): allocated afresh for each, its third of a
+    megabyte cost 3 % of a decision on ENV-TRAINING (benchmarks/bench_planner.py)."""
 
     node_n: np.ndarray      # N(h)
     node_legal: np.ndarray  # the legal-action bitmask
@@ -321,6 +304,7 @@ class Tree(NamedTuple):
     s_rr: np.ndarray        # the root's sums of G_R^2, G_R*G_C and G_C^2 per action
     s_rc: np.ndarray
     s_cc: np.ndarray
+    in_use: np.ndarray      # int64[1]: the nodes the last search made, which `clear_tree` clears
 
 
 @njit(cache=True, nogil=True)
@@ -332,7 +316,29 @@ def new_tree(max_nodes, n_actions):
                 np.zeros((max_nodes, n_actions), np.float64), np.full((max_nodes, n_actions), -1, np.int64),
                 np.empty(max_nodes, np.int64), np.empty(max_nodes, np.int64), np.full(table_size, -1, np.int64),
                 np.empty(table_size, np.int64), np.empty(table_size, np.int64), shift,
-                np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64))
+                np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64), np.zeros(n_actions, np.float64),
+                np.zeros(1, np.int64))
+
+
+@njit(cache=True, nogil=True)
+def clear_tree(tree):
+    """`tree` as `new_tree` made it, for a search of at most as many nodes: only the nodes the last search
+    made are cleared (the arrays a search writes before it reads them are left as they are)."""
+    used = tree.in_use[0]
+    tree.node_n[:used] = 0
+    tree.n_ha[:used] = 0
+    tree.q_r[:used] = 0.0
+    tree.q_c[:used] = 0.0
+    tree.edge_head[:used] = -1
+    if used > 0:
+        tree.child_key[:] = -1
+    tree.s_rr[:] = 0.0
+    tree.s_rc[:] = 0.0
+    tree.s_cc[:] = 0.0
+    tree.in_use[0] = 0
+
+
+TREE_T = typeof(new_tree(2, 2))
 
 
 class Walk(NamedTuple):
@@ -377,6 +383,7 @@ SEARCH_SIG = types.Tuple((types.int64, types.int64, types.int64, types.int64, ty
     SETTINGS_T,
     types.float64, types.float64,   # lambda, c_hat
     ROOT_T,                         # out: the root's statistics
+    TREE_T,                         # the tree, reused (`new_tree` for simulations + 1 nodes)
 )
 
 
@@ -410,6 +417,12 @@ def greedy_root_values(tree, n_nodes, horizon_mask, gamma, lam, root_qr, root_qc
     through it, N(c) times its running mean V_mean(c) = sum_a' N(c, a') Q(c, a') / N(c). Replacing those by N(c) V(c)
     gives Q(h, a) + g_a / N(h, a) * sum_c N(c) (V(c) - V_mean(c)): the running means are all it needs. Children are
     created after their parents, so one pass from the last node back to the root suffices.
+
+    A node seen once has V = V_mean: its one simulation took its one action, and below it hangs at most the
+    node that simulation made, never seen. Its term N(c) (V(c) - V_mean(c)) in its parent's sum is then +0.0,
+    and adding +0.0 changes no sum here (a sum is -0.0 only if all its terms are, and none is: a running mean
+    starts at +0.0 and never becomes -0.0), so such nodes, half of a search's, are skipped with every value
+    bit for bit the same (a sixth less time a pass on ENV-TRAINING).
     """
     node_n, n_ha, q_r, q_c = tree.node_n, tree.n_ha, tree.q_r, tree.q_c
     edge_head, edge_child, edge_next = tree.edge_head, tree.edge_child, tree.edge_next
@@ -417,8 +430,8 @@ def greedy_root_values(tree, n_nodes, horizon_mask, gamma, lam, root_qr, root_qc
     v_r = np.zeros(n_nodes, np.float64)   # V - V_mean, per node
     v_c = np.zeros(n_nodes, np.float64)
     for node in range(n_nodes - 1, -1, -1):
-        if node_n[node] == 0:
-            continue
+        if node_n[node] == 0 or (node_n[node] == 1 and node > 0):
+            continue   # unseen, or V - V_mean = 0 (the docstring's last paragraph): v_r, v_c stay +0.0
         best_value = -np.inf   # of Q_R - lam Q_C, over the node's visited actions
         mean_r = mean_c = 0.0
         best_r = best_c = 0.0
@@ -430,8 +443,9 @@ def greedy_root_values(tree, n_nodes, horizon_mask, gamma, lam, root_qr, root_qc
             e = edge_head[node, a]
             while e >= 0:
                 child = edge_child[e]
-                shift_r += node_n[child] * v_r[child]
-                shift_c += node_n[child] * v_c[child]
+                if node_n[child] >= 2:
+                    shift_r += node_n[child] * v_r[child]
+                    shift_c += node_n[child] * v_c[child]
                 e = edge_next[e]
             g = gamma if (horizon_mask >> a) & 1 else 1.0
             value_r = q_r[node, a] + g * shift_r / n
@@ -538,21 +552,6 @@ def steps_cap(depth):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _borrow_tree(tree):
-    """`tree` with `borrowed` views of its arrays (`_simulate` says why)."""
-    return Tree(borrowed(tree.node_n), borrowed(tree.node_legal), borrowed(tree.n_ha), borrowed(tree.q_r),
-                borrowed(tree.q_c), borrowed(tree.edge_head), borrowed(tree.edge_child), borrowed(tree.edge_next),
-                borrowed(tree.child_key), borrowed(tree.child_obs), borrowed(tree.child_node), tree.child_shift,
-                borrowed(tree.s_rr), borrowed(tree.s_rc), borrowed(tree.s_cc))
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _borrow_walk(walk):
-    return Walk(borrowed(walk.node), borrowed(walk.action), borrowed(walk.r), borrowed(walk.c), borrowed(walk.g),
-                borrowed(walk.state), borrowed(walk.no_se))
-
-
-@njit(cache=True, nogil=True, inline="always")
 def _find_child(tree, key, obs):
     """(child, slot) of (key = node * actions + action, observation) in the walk's table: child -1 and the
     free slot the probe ended on where there is none yet."""
@@ -586,23 +585,23 @@ def _backup(tree, walk, length, g_r, g_c):
     tree.s_cc[a] += g_c * g_c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def _simulate(model, particles, settings, tree, walk, update_lam, lam, c_hat):
     """`search`'s simulations on its preallocated `tree` (node 0, the root, set up); returns (lambda, nodes).
 
     The walk binds its arrays at every step -- the problem's step and default policy take the state and the
-    parameter arrays, the inlined UCB choice takes rows of the tree and the bonus tables -- and numba counts a
-    reference at each binding: an atomic increment and decrement, which made a quarter of a decision (perf on
-    benchmarks/bench_planner.py's ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So the walk
-    uses `borrowed` views, which have no count, bound once here from the records: the caller holds every
-    array for the length of the call. The walk's loop stays in one piece (over 60 lines) for speed: its
-    helpers are inlined, and what is left of it is the step, its record and the expansion.
+    parameter arrays, the inlined UCB choice takes rows of the tree and the bonus tables -- and numba would
+    count a reference at each binding: an atomic increment and decrement, which made a quarter of a decision
+    (perf on benchmarks/bench_planner.py's ENV-TRAINING: 26 % of the samples in NRT_incref / NRT_decref). So
+    it is compiled without reference counting (`_nrt=False`, as the problem's functions are:
+    `interface.KERNEL_OPTIONS`): it allocates nothing, and the caller holds every array for the length of the
+    call. The walk's loop stays in one piece (over 60 lines) for speed: its helpers are inlined, and what is
+    left of it is the step, its record and the expansion.
     """
     step, rollout, legal = model.step, model.rollout, model.legal
-    mi, mf, particles = borrowed(model.mi), borrowed(model.mf), borrowed(particles)
-    sqrt_log, inv_sqrt = borrowed(settings.sqrt_log), borrowed(settings.inv_sqrt)
+    mi, mf = model.mi, model.mf
+    sqrt_log, inv_sqrt = settings.sqrt_log, settings.inv_sqrt
     horizon_mask, depth, gamma = settings.horizon_mask, settings.depth, settings.gamma
-    tree, walk = _borrow_tree(tree), _borrow_walk(walk)
     node_n, node_legal, n_ha, q_r, q_c = tree.node_n, tree.node_legal, tree.n_ha, tree.q_r, tree.q_c
     path_node, path_action, path_r, path_c, path_g, state = walk.node, walk.action, walk.r, walk.c, walk.g, walk.state
     n_particles, state_dim = particles.shape
@@ -714,7 +713,7 @@ def _visited(n_ha, legal_mask):
 
 
 @njit(SEARCH_SIG, cache=True, nogil=True)
-def search(model, particles, settings, lam, c_hat, root):
+def search(model, particles, settings, lam, c_hat, root, tree):
     """Plan one real step from the root belief `particles`.
 
     Returns (status, action, a_lo, a_hi, p_lo, lambda, nodes). POMCP (`settings.constrained` false) ignores
@@ -723,7 +722,9 @@ def search(model, particles, settings, lam, c_hat, root):
     legal action the constraint cannot change what is played, and lambda would only wind up -- and plays the
     root mixture, with the stderr tolerance at the top of the bracket that holds the multiplier of the root's
     values (`bracket_multiplier`; the lambda returned, carried to the next step, stays the search's). `root`
-    receives the root's visits and the values and standard errors the policy was computed from.
+    receives the root's visits and the values and standard errors the policy was computed from. `tree` is the
+    caller's, kept from one search to the next (`Tree` says why) and cleared here; one too small for
+    `settings` is replaced by a new one for this search.
 
     The status is DECIDED, or why no action could be chosen, with action -1 and nothing drawn from the random
     stream: NO_LEGAL_ACTION where the problem allows nothing at the root (`particles[0]`'s legal mask is 0),
@@ -741,13 +742,16 @@ def search(model, particles, settings, lam, c_hat, root):
     if root_legal == 0:
         return NO_LEGAL_ACTION, -1, -1, -1, 1.0, lam, 1
     n_actions, constrained, simulations = settings.n_actions, settings.constrained, settings.simulations
-    tree = new_tree(simulations + 1, n_actions)
+    if tree.node_n.shape[0] < simulations + 1 or tree.n_ha.shape[1] != n_actions:
+        tree = new_tree(simulations + 1, n_actions)
+    clear_tree(tree)
     walk = new_walk(steps_cap(settings.depth), n_actions, particles.shape[1])
     tree.node_legal[0] = root_legal
     root_choice = (root_legal & (root_legal - 1)) != 0   # two or more legal actions
     update_lam = constrained and root_choice
     use_lam, n_nodes = _simulate(model, particles, settings, tree, walk, update_lam, lam if constrained else 0.0,
                                  c_hat)
+    tree.in_use[0] = n_nodes
     n_ha = tree.n_ha
     for a in range(n_actions):
         root.n[a] = n_ha[0, a]

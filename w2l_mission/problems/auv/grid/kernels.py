@@ -51,7 +51,9 @@ from w2l_mission.problems.auv.layout import (
     ACTIVE, CAUSE_GROUNDING, CAUSE_LEFT_MAP, CAUSE_NO_SURFACE, CAUSE_NONE, CAUSE_TRAFFIC, DC, DR, FAILED, FIXED, GOAL,
     LOCALIZE, MOVE, STATUS, TC, TR,
 )
-from w2l_mission.solver.interface import LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STATE_DTYPE, STEP_SIG
+from w2l_mission.solver.interface import (
+    KERNEL_OPTIONS, LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STATE_DTYPE, STEP_SIG,
+)
 
 STATE_DIM = 6
 # mi layout: header, then classes (H*W), direction (H*W) and the path index of each cell (H*W, -1 off the
@@ -243,14 +245,14 @@ def sampled_transition(state, action, mi, mf):
     return drawn_transition(state, action, mi, mf, 0.0)
 
 
-@njit(STEP_SIG, cache=True, nogil=True)
+@njit(STEP_SIG, **KERNEL_OPTIONS)
 def auv_step(state, action, mi, mf):
     """The generative model for the search."""
     r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
     return r, c, o, terminal
 
 
-@njit(STEP_SIG, cache=True, nogil=True)
+@njit(STEP_SIG, **KERNEL_OPTIONS)
 def auv_spread_step(state, action, mi, mf):
     """The generative model for the search as the belief sees it: after a move the true cell spreads as the
     particle filter spreads its particles (`transition`'s `spread`), so that the search predicts the risk the
@@ -259,20 +261,20 @@ def auv_spread_step(state, action, mi, mf):
     return r, c, o, terminal
 
 
-@njit(SIM_STEP_SIG, cache=True, nogil=True)
+@njit(SIM_STEP_SIG, **KERNEL_OPTIONS)
 def auv_sim_step(state, action, mi, mf):
     """The generative model with the failure cause, for the schedule's Monte-Carlo."""
     return sampled_transition(state, action, mi, mf)
 
 
-@njit(SIM_STEP_SIG, cache=True, nogil=True)
+@njit(SIM_STEP_SIG, **KERNEL_OPTIONS)
 def auv_spread_sim_step(state, action, mi, mf):
     """`auv_spread_step` with the failure cause: the optimal schedule's passes on the search's own model, for
     the reference that allocates CC-POMCP's budget (`plan.allocation`)."""
     return drawn_transition(state, action, mi, mf, mf[MF_FILTER_SPREAD])
 
 
-@njit(PROGRESS_SIG, cache=True, nogil=True)
+@njit(PROGRESS_SIG, **KERNEL_OPTIONS)
 def auv_progress(state, mi, mf):
     """The waypoint index of the dead-reckoned cell (-1 off the path)."""
     return path_position(mi, state[DR], state[DC])
@@ -299,17 +301,17 @@ def nominal_rollout(state, steps_left, gamma, mi, mf, spread):
     return g_r, g_c
 
 
-@njit(ROLLOUT_SIG, cache=True, nogil=True)
+@njit(ROLLOUT_SIG, **KERNEL_OPTIONS)
 def auv_rollout(state, steps_left, gamma, mi, mf):
     return nominal_rollout(state, steps_left, gamma, mi, mf, 0.0)
 
 
-@njit(ROLLOUT_SIG, cache=True, nogil=True)
+@njit(ROLLOUT_SIG, **KERNEL_OPTIONS)
 def auv_spread_rollout(state, steps_left, gamma, mi, mf):
     return nominal_rollout(state, steps_left, gamma, mi, mf, mf[MF_FILTER_SPREAD])
 
 
-@njit(LEGAL_SIG, cache=True, nogil=True)
+@njit(LEGAL_SIG, **KERNEL_OPTIONS)
 def auv_legal(state, mi, mf):
     """Bit MOVE if move is available, bit LOCALIZE if localize is; localize if neither (never empty)."""
     mask = np.int64(0)

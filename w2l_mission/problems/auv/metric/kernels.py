@@ -64,7 +64,7 @@ from w2l_mission.problems.auv.layout import (
 from w2l_mission.problems.auv.metric.navigator import (
     EST_ALONG, EST_CROSS, EST_E, EST_N, FixNoise, navigator_fix, navigator_leg,
 )
-from w2l_mission.solver.interface import LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STEP_SIG
+from w2l_mission.solver.interface import KERNEL_OPTIONS, LEGAL_SIG, PROGRESS_SIG, ROLLOUT_SIG, SIM_STEP_SIG, STEP_SIG
 from w2l_mission.ziggurat import standard_normal
 
 TARGET, RATE_ALONG, RATE_CROSS, CUR_E, CUR_N, SAFE = 6, 7, 8, 9, 10, 11
@@ -109,7 +109,7 @@ NO_SURFACE_BASE = -2.0
 
 
 # --- compiled core --------------------------------------------------------------------------------------
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def hazard_code(mi, mf, row_m, col_m):
     """The collision raster's code at a point (see `hazard_codes`); NaN off the map. Class and clearance share
     one value so that a point costs one memory read: the raster is large, and reads are the step's cost."""
@@ -121,7 +121,7 @@ def hazard_code(mi, mf, row_m, col_m):
     return mf[mi[MI_OFF_HAZARD] + i * mi[MI_WF] + j]
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def code_class(code):
     if np.isnan(code):
         return -1
@@ -132,7 +132,7 @@ def code_class(code):
     return NO_SURFACE
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def code_clearance(code):
     if code >= 0.0:
         return code
@@ -141,13 +141,13 @@ def code_clearance(code):
     return 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def hazard_class(mi, mf, row_m, col_m):
     """The collision raster's class at a point, -1 off the map."""
     return code_class(hazard_code(mi, mf, row_m, col_m))
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def surface_class(mi, mf, row_m, col_m):
     """hazard_class for a surfacing, which asks only "water or not": the planning cell's code answers where
     it holds no no-surface raster cell and keeps a clearance (most of the map), the raster elsewhere."""
@@ -158,7 +158,7 @@ def surface_class(mi, mf, row_m, col_m):
     return hazard_class(mi, mf, row_m, col_m)
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def surfacing_risk(mi, mf, row_m, col_m):
     """(P(a surfacing at this point fails), its cause): 1 and no-surface in a no-surface zone, the traffic's p of
     the planning cell and traffic elsewhere (0 without a traffic layer). The one place a fix's risk is read
@@ -209,7 +209,7 @@ def track_hazard(mi, mf, r0, c0, r1, c1, safe):
     return _trace(mi, mf, r0, c0, r1, c1)
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def _trace(mi, mf, r0, c0, r1, c1):
     """track_hazard's sphere tracing, where the safe radius does not settle the track (kept out of line: the
     common case above is inlined into the model's steps, this loop would only make them slow to compile)."""
@@ -271,7 +271,7 @@ def move_available(state, mi):
     return np.int64(state[TARGET]) < mi[MI_M]
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def localize_available(state, mi, mf):
     """With `fix_outside_no_surface`, not where the dead-reckoned position is in a no-surface zone; under a
     horizon counted in steps (the paper's configuration), not straight after a fix (the grid's kernels.py says why)."""
@@ -280,7 +280,7 @@ def localize_available(state, mi, mf):
     return not (mf[MF_FIX_OUTSIDE_NS] > 0.0 and hazard_class(mi, mf, state[DR], state[DC]) == NO_SURFACE)
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def _leg_ages(state, length, z_current_e, z_current_n, mf):
     """After a leg: the current's error takes its Gauss-Markov step (where it has a correlation time), and a
     learning navigator its prediction (`navigator.navigator_leg`)."""
@@ -370,7 +370,7 @@ def move(state, z_along, z_cross, z_current_e, z_current_n, mi, mf):
     return reward, 0.0, np.int64(-1), False, CAUSE_NONE
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def surfacing(state, u, z_drift_r, z_drift_c, mi, mf):
     """A fix's surfacing, up to the GPS reading: its risk (`u` ~ U[0, 1) decides it: fails when u >= 1 - p,
     never at p = 0, always at p = 1), then the drift on the surface. Returns the cause of a failure (the state
@@ -395,7 +395,7 @@ def surfacing(state, u, z_drift_r, z_drift_c, mi, mf):
     return cause
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def fix_noise(mf):
     """The navigator's `FixNoise` of this model: the rates' prior that of the error scale's where the scale is
     known only as a range (the navigator does not know the run's scale)."""
@@ -404,7 +404,7 @@ def fix_noise(mf):
                     mf[MF_SIGMA_ALONG] * mf[MF_RATE_VARIANCE_SCALE], mf[MF_SIGMA_CROSS] * mf[MF_RATE_VARIANCE_SCALE])
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def _navigator_fix(state, gps_r, gps_c, mi, mf):
     """A learning navigator's fix (`navigator.navigator_fix`): it predicts its drift on the surface with the
     forecast where it believes it is and its estimate, and compares the GPS with that."""
@@ -415,7 +415,7 @@ def _navigator_fix(state, gps_r, gps_c, mi, mf):
     return navigator_fix(state, gps_r, gps_c, state[DR], state[DC], drift_r, drift_c, fix_noise(mf))
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def fix_offset(state, gps_r, gps_c, mi, mf):
     """Before the fix's update: the offset between the GPS and where the vehicle believed it would read it,
     and the time the current has acted since the last fix (legs and surface). A vehicle that does not learn
@@ -432,7 +432,7 @@ def fix_offset(state, gps_r, gps_c, mi, mf):
     return gps_r - state[DR] + north * t_forecast, gps_c - state[DC] - east * t_forecast, t_current
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def offset_normalized(y_r, y_c, t_current, distance, mf):
     """A vehicle that does not learn: the offset's square (`fix_offset`) over its predicted variance per axis at
     the range's mean square scale: the current's error (and the mixture's spread) acting over `t_current`, the
@@ -444,7 +444,7 @@ def offset_normalized(y_r, y_c, t_current, distance, mf):
     return (y_r * y_r + y_c * y_c) / variance
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def mixture_offset(mf, u):
     """(east, north) m/s: the offset from the mixture's mean of the component a uniform `u` picks by weight."""
     n = np.int64(mf[MF_MIX_N])
@@ -461,7 +461,7 @@ def fix_bin(normalized, bins):
     return np.int64(min(bins - 1.0, bins * (1.0 - math.exp(-0.5 * normalized))))
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, z_drift_c, mi, mf):
     """The localize of the module docstring, each error drawn by its N(0, 1) argument; `u` ~ U[0, 1) decides
     the surfacing's risk (`surfacing`). The observation is 0, or where a fix can teach (`MF_FIX_BINS`) the bin of
@@ -502,7 +502,7 @@ def localize(state, u, z_gps_r, z_gps_c, z_rate_along, z_rate_cross, z_drift_r, 
     return reward, 0.0, observation, False, CAUSE_NONE
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def transition(state, action, draws, mi, mf):
     """One step, mutating `state`; deterministic given `draws` (N_DRAWS standard normals, see N_DRAWS; a fix
     uses no random walk, so its traffic draw is the first of those, made uniform; a move uses no GPS error, so
@@ -536,24 +536,24 @@ def sampled_transition(state, action, mi, mf):
                     standard_normal(), standard_normal(), standard_normal(), mi, mf)
 
 
-@njit(STEP_SIG, cache=True, nogil=True)
+@njit(STEP_SIG, **KERNEL_OPTIONS)
 def metric_step(state, action, mi, mf):
     r, c, o, terminal, cause = sampled_transition(state, action, mi, mf)
     return r, c, o, terminal
 
 
-@njit(SIM_STEP_SIG, cache=True, nogil=True)
+@njit(SIM_STEP_SIG, **KERNEL_OPTIONS)
 def metric_sim_step(state, action, mi, mf):
     return sampled_transition(state, action, mi, mf)
 
 
-@njit(PROGRESS_SIG, cache=True, nogil=True)
+@njit(PROGRESS_SIG, **KERNEL_OPTIONS)
 def metric_progress(state, mi, mf):
     """The last station the dead-reckoned position reached."""
     return np.int64(state[TARGET]) - 1
 
 
-@njit(ROLLOUT_SIG, cache=True, nogil=True)
+@njit(ROLLOUT_SIG, **KERNEL_OPTIONS)
 def metric_rollout(state, steps_left, gamma, mi, mf):
     """The nominal behaviour, as the grid model's: move; localize only when move is unavailable.
 
@@ -577,7 +577,7 @@ def metric_rollout(state, steps_left, gamma, mi, mf):
     return g_r, g_c
 
 
-@njit(LEGAL_SIG, cache=True, nogil=True)
+@njit(LEGAL_SIG, **KERNEL_OPTIONS)
 def metric_legal(state, mi, mf):
     mask = np.int64(0)
     if move_available(state, mi):
