@@ -157,9 +157,10 @@ def test_only_cc_pomcp_asking_for_it_with_a_reference_allocates(channel_legs):
     assert math.isclose(made.mission_c_hat, 0.10)
 
 
-def _searched(action, q_r, q_c, se, lam=10.0, cautious=None):
+def _searched(action, q_r, q_c, se, lam=10.0, cautious=None, cost_se=(0.001, 0.001)):
     return Decision(action, action, action, 1.0, lam, 0.05, 100, np.array([60, 40]), np.array(q_r, float),
-                    np.array(q_c, float), np.array(se, float), np.array(q_c if cautious is None else cautious, float))
+                    np.array(q_c, float), np.array(se, float), np.array(q_c if cautious is None else cautious, float),
+                    np.array(cost_se, float))
 
 
 def test_the_reference_is_solved_again_where_the_vehicle_passed_its_fix_without_taking_it(channel_legs):
@@ -219,30 +220,36 @@ def test_the_reference_decides_whatever_the_search_values_within_the_look_aheads
     however far the search's Q_R - lambda Q_C puts its own action ahead: the look-ahead cannot see what a fix
     buys after its end (docs/DESIGN.md, "The budget allocated along the mission")."""
     agree = _searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.1, 0.1])
-    assert guided(agree, MOVE, 0.05) is agree
+    assert guided(agree, MOVE, 0.05, 1.0) is agree
     # skipping the reference's fix is 3 - 10 * 0.04 = 2.6 better by the search's values, far beyond their noise
-    skip = guided(_searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.5, 0.5]), LOCALIZE, 0.05)
+    skip = guided(_searched(MOVE, [0.0, -3.0], [0.04, 0.0], [0.5, 0.5]), LOCALIZE, 0.05, 1.0)
     assert (skip.action, skip.a_lo, skip.a_hi, skip.p_lo, skip.mixed) == (LOCALIZE, LOCALIZE, LOCALIZE, 1.0, False)
     # a fix the reference does not make, better by 10 * 0.04 - 3 = 1 with small errors: the reference's move
     assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.4, 0.0], [0.1, 0.1], cautious=[0.04, 0.0]), MOVE,
-                  0.05).action == MOVE
+                  0.05, 1.0).action == MOVE
 
 
 def test_the_reference_is_not_played_where_the_search_finds_it_over_the_look_aheads_budget():
     """The constraint before the reference: where even the most cautious continuation the search knows puts the
     reference's action over the look-ahead's budget, and its own choice is cheaper, the search's choice stands."""
     over = _searched(LOCALIZE, [0.0, -3.0], [0.07, 0.03], [2.0, 2.0])
-    assert guided(over, MOVE, 0.05) is over
+    assert guided(over, MOVE, 0.05, 1.0) is over
     # within the budget: the reference's move is played
-    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.04, 0.03], [2.0, 2.0]), MOVE, 0.05).action == MOVE
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.04, 0.03], [2.0, 2.0]), MOVE, 0.05, 1.0).action == MOVE
     # over the budget under the policy's multiplier, but a more cautious continuation of the reference's move (a
     # fix at the next point) keeps within it: the reference's move is played
     followed = _searched(LOCALIZE, [0.0, -3.0], [0.07, 0.03], [2.0, 2.0], cautious=[0.04, 0.03])
-    assert guided(followed, MOVE, 0.05).action == MOVE
+    assert guided(followed, MOVE, 0.05, 1.0).action == MOVE
     # a fix of the reference's whose surfacing is itself over the budget, and the search's move cheaper: the move
-    assert guided(_searched(MOVE, [0.0, -3.0], [0.03, 0.08], [2.0, 2.0]), LOCALIZE, 0.05).action == MOVE
+    assert guided(_searched(MOVE, [0.0, -3.0], [0.03, 0.08], [2.0, 2.0]), LOCALIZE, 0.05, 1.0).action == MOVE
+    # over the budget within the noise of the cost's estimate (a share the legs put at 0, a risk of 1 in 1,000
+    # particles): the reference's move
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.07, 0.0], [2.0, 2.0], cautious=[0.001, 0.0],
+                            cost_se=(0.001, 0.0)), MOVE, 0.0, 1.0).action == MOVE
+    assert guided(_searched(LOCALIZE, [0.0, -3.0], [0.07, 0.0], [2.0, 2.0], cautious=[0.005, 0.0],
+                            cost_se=(0.002, 0.0)), MOVE, 0.0, 1.0).action == LOCALIZE
     # over the budget but no cheaper than the reference's action: nothing to gain, the reference decides
-    dear = guided(_searched(MOVE, [0.0, -3.0], [0.09, 0.08], [2.0, 2.0]), LOCALIZE, 0.05)
+    dear = guided(_searched(MOVE, [0.0, -3.0], [0.09, 0.08], [2.0, 2.0]), LOCALIZE, 0.05, 1.0)
     assert dear.action == LOCALIZE
 
 

@@ -144,7 +144,8 @@ def test_the_budgets_charge_is_the_failing_fraction_the_filter_counts():
 def _decision(action, a_lo, a_hi, p_lo, qc):
     return Decision(action=action, a_lo=a_lo, a_hi=a_hi, p_lo=p_lo, lam=0.0, c_hat=0.1, nodes=1,
                     root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=np.asarray(qc, float),
-                    root_se=np.zeros(2), root_qc_cautious=np.asarray(qc, float))
+                    root_se=np.zeros(2), root_qc_cautious=np.asarray(qc, float),
+                    root_cost_se=np.zeros(2))
 
 
 def test_budget_charged_with_the_expected_cost_deterministic_and_mixed():

@@ -339,7 +339,7 @@ def test_planner_budget_update_uses_the_played_actions_probability_and_the_other
     q_c = np.array([0.3, 0.02])
     d = Decision(action=MOVE, a_lo=LOCALIZE, a_hi=MOVE, p_lo=0.25, lam=0.0, c_hat=0.1, nodes=1,
                  root_n=np.array([10, 10]), root_qr=np.zeros(2), root_qc=q_c, root_se=np.zeros(2),
-                 root_qc_cautious=q_c)
+                 root_qc_cautious=q_c, root_cost_se=np.zeros(2))
     assert d.mixed and d.p_played == 0.75 and d.other == LOCALIZE
     planner.observe(d, Outcome(0.0, 0.0))
     assert planner.c_hat == pytest.approx((0.1 - 0.25 * 0.02) / (0.9 * 0.75))
@@ -514,6 +514,7 @@ def test_the_cautious_costs_are_the_greedy_values_at_lambda_max_and_never_above_
         d = planner.decide(roots)
         visited = d.root_n > 0
         assert (d.root_qc_cautious[visited] <= d.root_qc[visited] + 1e-12).all()
+        assert np.isfinite(d.root_cost_se[visited]).all() and (d.root_cost_se[visited] >= 0).all()
         lower += int((d.root_qc_cautious[visited] < d.root_qc[visited] / 2).any())
     assert lower >= 2
 

@@ -315,7 +315,8 @@ def planner_carry(params, cmdp: ReferenceCMDP | None = None):
         planner.c_hat = float(budget)   # the running budget, state rather than a parameter: it may reach 0
         n = problem.n_actions
         decision = Decision(int(action), int(a_lo), int(a_hi), p_lo, 0.0, float(budget), 0, np.zeros(n, np.int64),
-                            np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n), np.asarray(q_c, np.float64))
+                            np.zeros(n), np.asarray(q_c, np.float64), np.zeros(n), np.asarray(q_c, np.float64),
+                            np.zeros(n))
         planner.observe(decision, Outcome(0.0, 0.0, c_t))
         return planner.c_hat
 

@@ -137,13 +137,14 @@ class Decision:
     # Q_C under the most cautious continuation the tree holds (its greedy values for lambda_max): whether the
     # action can be followed by steps that keep within a budget, which Q_C under the policy's multiplier does not say
     root_qc_cautious: np.ndarray = field(repr=False)
+    root_cost_se: np.ndarray = field(repr=False)   # the standard errors of Q_C that costs are told apart by
 
     @classmethod
     def only(cls, action: int) -> Decision:
         """A decision taken without a search (a static policy's): `action`, with probability 1."""
         action = int(action)
         return cls(action, action, action, 1.0, 0.0, math.nan, 0, np.zeros(0, np.int64), _no_values(),
-                   _no_values(), _no_values(), _no_values())
+                   _no_values(), _no_values(), _no_values(), _no_values())
 
     @property
     def mixed(self) -> bool:

@@ -77,11 +77,12 @@ class Reference(Protocol):
         """The reference's action now."""
 
 
-def guided(decision: Decision, reference_action: int, c_hat: float) -> Decision:
+def guided(decision: Decision, reference_action: int, c_hat: float, nu: float) -> Decision:
     """The reference's action, played outright, unless the search finds it over the look-ahead's budget `c_hat`
-    even when followed by the most cautious steps the tree knows (its Q_C for lambda_max) and the search's own
-    choice is cheaper: then the search's decision stands, since the constraint comes first. Where they agree,
-    the search's decision.
+    by more than `nu` standard errors even when followed by the most cautious steps the tree knows (its Q_C for
+    lambda_max), and its own choice is cheaper: then the search's decision stands, since the constraint comes
+    first. Where they agree, the search's decision. Within the noise the reference decides: a share the legs
+    estimate at 0 is not exceeded by a risk the search's particles can barely resolve.
 
     The search does not overrule the reference on value (docs/DESIGN.md, "The budget allocated along the
     mission"): its look-ahead counts a fix the same wherever it falls within it and nothing beyond its end, so
@@ -90,7 +91,8 @@ def guided(decision: Decision, reference_action: int, c_hat: float) -> Decision:
     a, ref = decision.action, int(reference_action)
     if a == ref or decision.root_qr.shape[0] <= max(a, ref) or decision.root_n[ref] == 0:
         return decision
-    if decision.root_qc_cautious[ref] > c_hat and decision.root_qc[a] < decision.root_qc[ref]:
+    over = decision.root_qc_cautious[ref] - nu * decision.root_cost_se[ref] > c_hat
+    if over and decision.root_qc[a] < decision.root_qc[ref]:
         return decision
     return replace(decision, action=ref, a_lo=ref, a_hi=ref, p_lo=1.0)
 
@@ -140,7 +142,7 @@ class OnlinePlanner:
             schedule=LAMBDA_SCHEDULES[p.lambda_step], nu=p.nu,
             tolerance=TOLERANCES[p.mixture_tolerance], greedy=p.root_values == "greedy")
         self._root = RootValues(np.zeros(problem.n_actions, np.int64),
-                                *(np.zeros(problem.n_actions, np.float64) for _ in range(4)))
+                                *(np.zeros(problem.n_actions, np.float64) for _ in range(5)))
         self._tree = new_tree(p.simulations + 1, problem.n_actions)
         self._search = entry_point(search, SEARCH_SIG)
 
@@ -166,10 +168,12 @@ class OnlinePlanner:
         self.lam = lam
         root = self._root
         decision = Decision(int(action), int(a_lo), int(a_hi), float(p_lo), float(lam), self.c_hat, int(nodes),
-                            root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy(), root.q_c_cautious.copy())
+                            root.n.copy(), root.q_r.copy(), root.q_c.copy(), root.se.copy(), root.q_c_cautious.copy(),
+                            root.cost_se.copy())
         if self.reference is None:
             return decision
-        return guided(decision, self.reference.action(belief, state, self.mission_c_hat), self.c_hat)
+        return guided(decision, self.reference.action(belief, state, self.mission_c_hat), self.c_hat,
+                      float(self.params.search.nu))
 
     def observe(self, decision: Decision, outcome: Outcome) -> None:
         """The budget update after the real step (CC-POMCP; POMCP keeps c_hat as it is).

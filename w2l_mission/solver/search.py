@@ -362,7 +362,7 @@ def new_walk(max_len, n_actions, state_dim):
 
 class RootValues(NamedTuple):
     """What the search leaves of the root, per action: N(ha), and the Q_R, Q_C and standard errors of
-    Q_R - lam Q_C that its policy was computed from."""
+    Q_R - lam Q_C and of Q_C that its policy was computed from."""
 
     n: np.ndarray           # int64
     q_r: np.ndarray
@@ -372,9 +372,10 @@ class RootValues(NamedTuple):
     # whether any continuation of the action keeps within the budget, which the values at the policy's own
     # multiplier do not say
     q_c_cautious: np.ndarray
+    cost_se: np.ndarray     # the widths two costs are told apart by (`root_mixture`'s cost_err)
 
 
-ROOT_T = types.NamedTuple((types.int64[::1],) + (types.float64[::1],) * 4, RootValues)
+ROOT_T = types.NamedTuple((types.int64[::1],) + (types.float64[::1],) * 5, RootValues)
 
 # The search's outcome: a decision, or why none was possible (then no action is returned: -1).
 DECIDED, NO_LEGAL_ACTION, NOT_SIMULATED = 0, 1, 2
@@ -688,7 +689,8 @@ def _root_policy(tree, n_nodes, settings, update_lam, lam, c_hat, root):
                                                    root.q_c)
     else:
         root_values_at(tree, n_nodes, settings, lam, root.q_r, root.q_c)
-    cost_err = np.zeros(n_actions, np.float64)
+    cost_err = root.cost_se
+    cost_err[:] = 0.0
     if settings.tolerance == TOLERANCE_UCB:
         ucb_widths(n_ha[0], root.se, cost_err)
     else:
