@@ -159,6 +159,59 @@ def test_a_refinement_trial_stops_counting_where_it_cannot_beat_the_best(metric_
         assert count(limit) == min(exact, limit)
 
 
+def _refined_one_trial_at_a_time(auv, n, schedule, candidates, *, runs, seed, window):
+    """`refine`'s moves as first written: every trial flown afresh, one after the other, each counted up to
+    the best so far."""
+    simulator, from_start = optimal.simulator_of(auv), optimal._start_states(auv, runs, seed)
+    max_steps = optimal.step_limit(n, 0)
+
+    def count(start, fixes, stop_after, limit):
+        starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start))
+        segment = optimal.Segment(stop_after, max_steps, seed, int(start > 0), limit)
+        return min(int(optimal._segment(simulator, starts, np.array(fixes, np.int64), segment)), limit)
+
+    schedule = sorted(schedule)
+    for _ in range(4):
+        changed = False
+        for here in list(schedule):
+            rest = [x for x in schedule if x != here]
+            start = max([x for x in rest if x < here - window], default=0)
+            after = [x for x in rest if x > here + window]
+            inside = [x for x in rest if start < x <= (after[0] if after else n)]
+
+            def trial(c, limit):
+                fixes = sorted([*inside, c])
+                return count(start, fixes, fixes.index(after[0]) if after else len(fixes), limit)
+
+            best = trial(here, optimal.NO_LIMIT)
+            for c in range(here - window, here + window + 1):
+                if c != here and c in candidates and c not in rest and trial(c, best) < best:
+                    schedule, best, changed = sorted([*rest, c]), trial(c, best), True
+        if not changed:
+            break
+    return schedule
+
+
+def test_the_refinement_is_the_same_with_its_counts_shared_and_flown_side_by_side(metric_channel):
+    """`refine` with one `SegmentCounts` for several schedules (as `find_optimum` refines every k it tries),
+    flown on threads, moves every fix as the refinement that flies each trial afresh, one at a time, counted
+    up to the best so far: a count is seeded and kept only where it is exact, and a fix's moves counted at once
+    up to its own count pick the move counted one by one picks."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    scenario, auv = metric_channel
+    n = auv.n_stations
+    candidates = optimal.fix_candidates(scenario, auv, n)
+    starts = [[1], [6], [2, 6], [1, 3], [3, 5], [1, 4, 6]]
+    expected = [_refined_one_trial_at_a_time(auv, n, s, candidates, runs=500, seed=4, window=2) for s in starts]
+    assert expected != starts   # some fix moves: the comparison says something
+    assert [optimal.refine(auv, n, s, candidates, runs=500, seed=4, window=2) for s in starts] == expected
+    with ThreadPoolExecutor(4) as pool:
+        counts = optimal.SegmentCounts(auv, n, runs=500, seed=4, pool=pool)
+        shared = [optimal.refine(auv, n, s, candidates, runs=500, seed=4, window=2, counts=counts) for s in starts]
+    assert shared == expected
+
+
 def test_certification_doubles_the_executions_until_decided(corner):
     scenario, auv = corner
     n = len(scenario.path)

@@ -138,15 +138,18 @@ def test_same_seed_same_plan(stt):
 
 def test_the_runs_in_flight_give_the_same_figures_on_one_thread_or_four(stt, monkeypatch):
     """The belief's prediction and the online runs fly on threads beside the rest of the plan (`start_plan`),
-    the leg passes on threads of their own; every run and pass seeds its own stream, so one thread or four,
-    waited for at once (`make_plan`) or after other work (`finish`), give the same plan bit for bit."""
+    the leg passes and the optimum's refinement trials and curve rows on threads of their own; every run, pass
+    and count seeds its own stream, so one thread or four, waited for at once (`make_plan`) or after other work
+    (`finish`), give the same plan bit for bit."""
+    import os
+
     from w2l_mission.plan import pipeline
 
     params = paper_params("cc-pomcp").with_changes(simulations=100, particles=100)
     options = dict(seed=2, runs=100, params=params, keep_particles=False, online_runs=3)
-    monkeypatch.setattr(pipeline.os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(os, "cpu_count", lambda: 1)
     one = make_plan(stt, **options)
-    monkeypatch.setattr(pipeline.os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
     flying = pipeline.start_plan(stt, **options)
     assert set(flying.pending) == {"predicted", "online"} and flying.predicted is None and flying.online is None
     assert flying.schedule == one.schedule   # what does not need them is there before they end
@@ -154,6 +157,7 @@ def test_the_runs_in_flight_give_the_same_figures_on_one_thread_or_four(stt, mon
     assert not four.pending and four.threads is None and four.finish() is four
     assert four.predicted == one.predicted and four.online == one.online and four.online.runs == 3
     assert four.chosen.risk.to_json() == one.chosen.risk.to_json() and four.optimum.curve == one.optimum.curve
+    assert four.optimum.tried == one.optimum.tried
     assert {"prediction_s", "online_s"} <= set(four.timings_s)
 
 

@@ -501,8 +501,45 @@ class Optimum:
                               "assumption": "legs independent given a fix, each from the decision point itself"}}
 
 
+class SegmentCounts:
+    """The refinement's trials (`_segment_failures`) of one model, seed and number of runs, counted once: a
+    trial is a seeded, deterministic count of its stretch, so a fix whose neighbours did not move since the
+    last round, or a stretch that the schedules of two numbers of fixes share (`find_optimum` refines several),
+    asks for the same count again, which this answers without flying it. A count only has to say whether it
+    beats the best, so it stops there: what is kept is exact below the limit it was counted to, and a lower
+    bound at it. Counts not yet known are flown on `pool`'s threads side by side (each seeds its thread's
+    own stream, so the counts do not depend on the threads)."""
+
+    def __init__(self, auv, n_points: int, *, runs: int, seed: int, max_steps: int = 0, pool=None):
+        self.auv, self.seed, self.pool = auv, int(seed), pool
+        self.max_steps = step_limit(n_points, max_steps)
+        self.from_start = _start_states(auv, runs, seed)
+        self.simulator = simulator_of(auv)
+        self.counted: dict[tuple, tuple[int, int]] = {}   # key -> (count, the limit it was counted to)
+
+    def _fly(self, key: tuple, limit: int) -> tuple[int, int]:
+        start, fixes, stop_after = key
+        starts = (self.from_start if start == 0 else
+                  np.ascontiguousarray(self.auv.fixed_at(self.from_start, start), STATE_DTYPE))
+        segment = Segment(int(stop_after), int(self.max_steps), self.seed, int(start > 0), int(limit))
+        return int(_segment(self.simulator, starts, np.array(fixes, np.int64), segment)), int(limit)
+
+    def failures(self, trials: list[tuple], limit: int = NO_LIMIT) -> list[int]:
+        """Per trial (start, fixes, stop_after): its failures, counted up to `limit` (the count if below it,
+        else `limit`)."""
+        todo = []
+        for key in dict.fromkeys(trials):
+            count, counted_to = self.counted.get(key, (0, 0))
+            if count >= counted_to and counted_to < limit:   # cut short below what is asked now
+                todo.append(key)
+        fly = partial(self._fly, limit=limit)
+        flown = (self.pool.map(fly, todo) if self.pool is not None and len(todo) > 1 else map(fly, todo))
+        self.counted.update(zip(todo, flown))
+        return [min(self.counted.get(key, (0, 0))[0], limit) for key in trials]
+
+
 def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, max_steps: int = 0,
-           window: int = 3, rounds: int = 4) -> list[int]:
+           window: int = 3, rounds: int = 4, counts: SegmentCounts | None = None) -> list[int]:
     """The DP's schedule improved on the Monte-Carlo: each fix in turn is moved to the best of the free
     candidates within `window` decision points (past a neighbour too), until a round changes nothing. Its full
     Monte-Carlo is the caller's (`certify`, with the same seed and runs).
@@ -512,30 +549,12 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
     is, until the first other fix after it is taken (or the arrival). The legs' dependence that the DP leaves
     out is where the vehicle really is when it surfaces, which that stretch holds: after the next fix the
     vehicle knows where it is again, up to the GPS error. Common random numbers (one seed for every trial) make the
-    comparisons sharp, and the stretch makes each trial cost a few legs, not the route."""
+    comparisons sharp, and the stretch makes each trial cost a few legs, not the route. `counts` (of the same
+    model, runs, seed and step limit) keeps the trials already counted, and may fly a fix's trials side by
+    side; the schedule is the same with or without it."""
     schedule = sorted(schedule)
     allowed = set(candidates)
-    max_steps = step_limit(n_points, max_steps)
-    from_start = _start_states(auv, runs, seed)
-    simulator = simulator_of(auv)
-
-    # a trial is a seeded, deterministic count of its stretch: a fix whose neighbours did not move since the last
-    # round asks for the same trials again, which this answers without flying them (a round's cost is then the
-    # fixes round a move, not the whole route's, and a long route's later rounds are nearly free). A trial only
-    # has to say whether it beats the best, so its count stops there: what is kept is exact below `limit`, and a
-    # lower bound at it
-    counted: dict[tuple, tuple[int, int]] = {}   # key -> (count, the limit it was counted to)
-
-    def failures(start: int, fixes: list[int], stop_after: int, limit: int = NO_LIMIT) -> int:
-        key = (start, tuple(fixes), stop_after)
-        count, counted_to = counted.get(key, (0, 0))
-        if count >= counted_to and counted_to < limit:   # cut short below what is asked now
-            starts = from_start if start == 0 else np.ascontiguousarray(auv.fixed_at(from_start, start), STATE_DTYPE)
-            segment = Segment(int(stop_after), int(max_steps), int(seed), int(start > 0), int(limit))
-            count, counted_to = int(_segment(simulator, starts, np.array(fixes, np.int64), segment)), int(limit)
-            counted[key] = (count, counted_to)
-        return min(count, limit)
-
+    counts = counts or SegmentCounts(auv, n_points, runs=runs, seed=seed, max_steps=max_steps)
     for _ in range(rounds):
         changed = False
         for here in list(schedule):
@@ -546,17 +565,18 @@ def refine(auv, n_points: int, schedule, candidates, *, runs: int, seed: int, ma
             after = [x for x in rest if x > here + window]
             inside = [x for x in rest if start < x <= (after[0] if after else n_points)]
 
-            def trial_failures(c, limit=NO_LIMIT):
+            def trial(c):
                 fixes = sorted([*inside, c])
-                return failures(start, fixes, fixes.index(after[0]) if after else len(fixes), limit)
+                return start, tuple(fixes), fixes.index(after[0]) if after else len(fixes)
 
-            best = trial_failures(here)
-            for c in range(here - window, here + window + 1):
-                if c == here or c not in allowed or c in rest:
-                    continue
-                trial = trial_failures(c, best)
-                if trial < best:
-                    schedule, best, changed = sorted([*rest, c]), trial, True
+            (best,) = counts.failures([trial(here)])
+            moves = [c for c in range(here - window, here + window + 1)
+                     if c != here and c in allowed and c not in rest]
+            # each counted only as far as the fix's own count: below it exact, and the best can only fall, so
+            # the first move under the best so far is the one a count after each move would pick
+            for c, failed in zip(moves, counts.failures([trial(c) for c in moves], best)):
+                if failed < best:
+                    schedule, best, changed = sorted([*rest, c]), failed, True
         if not changed:
             break
     return schedule
@@ -587,7 +607,8 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
     tried = []
 
     def attempt(k):
-        schedule = refine(auv, n_points, dp[k][0], legs.candidates, runs=runs, seed=seed, max_steps=max_steps)
+        schedule = refine(auv, n_points, dp[k][0], legs.candidates, runs=runs, seed=seed, max_steps=max_steps,
+                          counts=counts)
         cert = certify(auv, n_points, schedule, budget, policy=f"optimum ({k} fixes)", runs=runs,
                        max_runs=max_runs, seed=seed, max_steps=max_steps)
         verified[k] = (schedule, cert)
@@ -600,8 +621,13 @@ def find_optimum(scenario, auv, n_points: int, c_hat: float, *, runs: int, max_r
         return dp[k][0], certify(auv, n_points, dp[k][0], budget, policy=f"optimum ({k} fixes)", runs=runs,
                                  max_runs=runs, seed=seed, max_steps=max_steps)
 
-    chosen = _fewest_within(dp, budget, attempt, tried)
-    curve = _tradeoff_curve(dp, chosen, tried, verified, verify, saturation)
+    # the refinement's trials and the curve's rows are seeded counts of their own, flown side by side: each
+    # seeds its thread's stream, so the optimum does not depend on the threads
+    with core_threads() as pool:
+        counts = SegmentCounts(auv, n_points, runs=runs, seed=seed, max_steps=max_steps, pool=pool)
+        chosen = _fewest_within(dp, budget, attempt, tried)
+        rows = {k: pool.submit(verify, k) for k in _curve_rows(dp, chosen, tried) if k not in verified}
+        curve = _tradeoff_curve(dp, chosen, tried, verified, lambda k: rows[k].result(), saturation)
     if chosen is not None:
         legs = replace(legs, optimism=_optimism(legs, *verified[chosen]))
     return Optimum(schedule=None if chosen is None else verified[chosen][0],
@@ -637,14 +663,25 @@ def _fewest_within(dp, budget: float, attempt, tried: list) -> int | None:
     return chosen
 
 
+def _curve_rows(dp, chosen: int | None, tried: list) -> list[int]:
+    """The numbers of fixes of the trade-off curve: 0, and `CURVE_EXTRA` either side of the optimum (or of the
+    k tried, without one). Each row is a Monte-Carlo of the whole route: a window round the optimum keeps them
+    a fixed number."""
+    near = [chosen] if chosen is not None else [t["fixes"] for t in tried]
+    top, bottom = min(max(near) + CURVE_EXTRA, len(dp) - 1), max(min(near) - CURVE_EXTRA, 0)
+    return sorted({0, *range(bottom, top + 1)})
+
+
+def core_threads() -> ThreadPoolExecutor:
+    """Threads for seeded counts and runs side by side, one per core (at most 8): the compiled code releases the GIL."""
+    return ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8)))
+
+
 def _tradeoff_curve(dp, chosen: int | None, tried: list, verified: dict, verify, saturation: float) -> list[dict]:
     """The report's trade-off rows: no fix, and `CURVE_EXTRA` fixes either side of the optimum (or of the k
     tried, without one); a k not yet certified is `verify`-ed once into `verified`."""
-    near = [chosen] if chosen is not None else [t["fixes"] for t in tried]
-    top, bottom = min(max(near) + CURVE_EXTRA, len(dp) - 1), max(min(near) - CURVE_EXTRA, 0)
     curve = []
-    # each row is a Monte-Carlo of the whole route: a window round the optimum keeps them a fixed number
-    for k in sorted({0, *range(bottom, top + 1)}):
+    for k in _curve_rows(dp, chosen, tried):
         refined = k in verified
         if not refined:
             verified[k] = verify(k)

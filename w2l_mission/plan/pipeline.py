@@ -6,7 +6,6 @@ Kept apart from the file writing so that tests and notebooks get the numbers wit
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -19,7 +18,9 @@ from w2l_mission.geo.grid import NO_SURFACE
 from w2l_mission.params import ONLINE_PLANNERS, STATIC_PLANNERS, planner_entry
 from w2l_mission.plan.allocation import allocated_planners
 from w2l_mission.plan.candidates import RouteChoice, choose_route
-from w2l_mission.plan.optimal import DEFAULT_MAX_RUNS, WITHIN, Certified, Optimum, certify, estimated_success
+from w2l_mission.plan.optimal import (
+    DEFAULT_MAX_RUNS, WITHIN, Certified, Optimum, certify, core_threads, estimated_success,
+)
 from w2l_mission.plan.schedule import (
     RiskEstimate, clopper_pearson, estimate_risk, sample_executions, schedule_from_record,
 )
@@ -90,7 +91,7 @@ class OnlineSummary:
 
 def run_threads() -> ThreadPoolExecutor:
     """Threads for seeded runs, one per core (at most 8): the compiled search and filter release the GIL."""
-    return ThreadPoolExecutor(max(1, min(os.cpu_count() or 1, 8)))
+    return core_threads()
 
 
 @dataclass
