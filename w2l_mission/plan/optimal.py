@@ -370,11 +370,11 @@ def optimal_schedules(legs: LegRisks, max_fixes: int | None = None, *, budget: f
     nodes = [0, *legs.candidates, n - 1]
     m = len(nodes)
     with np.errstate(divide="ignore"):
-        # log success of the leg from node a to node b; -inf for a certain failure or no leg
-        logs = np.full((m, m), -np.inf)
-        for a in range(m - 1):
-            r = legs.risk[nodes[a], [nodes[b] for b in range(a + 1, m)]]
-            logs[a, a + 1:] = np.log(np.clip(1.0 - np.nan_to_num(r, nan=1.0), 0.0, 1.0))
+        # log success of the leg from node a to node b (b after a); -inf for a certain failure or no leg. One
+        # array operation: a re-planning reference solves this after every fix of every run
+        at = np.asarray(nodes)
+        success = np.log(np.clip(1.0 - np.nan_to_num(legs.risk[np.ix_(at, at)], nan=1.0), 0.0, 1.0))
+        logs = np.where(np.triu(np.ones((m, m), np.bool_), 1), success, -np.inf)
     k_max = len(legs.candidates) if max_fixes is None else min(max_fixes, len(legs.candidates))
     # best[b]: the largest log success of reaching node b with k fixes taken (b's own fix counted, the start's
     # and the end's not); parent pointers per k to read the schedule back
