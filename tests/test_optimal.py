@@ -240,9 +240,17 @@ def test_a_schedule_over_budget_is_repaired_not_exported(corner):
     assert all(a.startswith("added a fix") for a in repair["actions"])
     assert cert.verdict == WITHIN and cert.risk.p_fail_ci95[1] <= 0.13
     assert len(schedule) <= optimum.fixes + 1 and schedule
-    # one with far more fixes than the optimum + 1 is pruned to it, still within
-    many, cert, repair = tighten(certifier, "test", optimum.legs.candidates, optimum)
+    # one within the budget with more fixes than the optimum + 1 is pruned to it, still within
+    many, cert, repair = tighten(certifier, "test", [1, 2, 5, 6], optimum)
+    assert optimum.fixes == 2 and repair["planned_risk"]["verdict"] == WITHIN
     assert len(many) <= optimum.fixes + 1 and cert.verdict == WITHIN and repair["actions"]
+    # one over it with more than the optimum + 1 (a fix at every candidate, each surfacing a risk of its own) is
+    # left as planned, not flown to the budget and back, and the optimum is exported in its place
+    every, cert, repair = tighten(certifier, "test", optimum.legs.candidates, optimum)
+    assert every == optimum.legs.candidates and cert.verdict == OVER and not repair["actions"]
+    assert repair["note"].startswith("not repaired: over the budget with 8 fixes")
+    exported, exported_cert, export = pipeline.best_certified(certifier, "test", every, cert, optimum)
+    assert exported == optimum.schedule and exported_cert.verdict == WITHIN and export["source"] == "optimum"
 
 
 def test_make_plan_repairs_an_over_budget_schedule_and_the_report_says_so(tmp_path, monkeypatch):

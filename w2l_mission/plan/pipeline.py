@@ -439,11 +439,13 @@ def _plan_schedule(result: PlanResult, certifier: Certifier, *, keep_particles: 
         result.record, schedule = _nominal_schedule(auv, scenario, optimum, label, params, seed=seed,
                                                     keep_particles=keep_particles, max_steps=max_steps,
                                                     progress=progress, timings=timings)
-        result.pending["predicted"] = submit_prediction(result.threads, auv, schedule, params, runs=PREDICTION_RUNS,
-                                                        seed=seed, max_steps=max_steps)
+        # the online runs first: each searches at every decision, many times a prediction run's work, and the
+        # threads' last runs are then short ones, not one long run beside an idle thread
         if online_runs and planner in ONLINE_PLANNERS:
             result.pending["online"] = submit_online(result.threads, auv, planner, params, optimum,
                                                      runs=online_runs, seed=seed, max_steps=max_steps)
+        result.pending["predicted"] = submit_prediction(result.threads, auv, schedule, params, runs=PREDICTION_RUNS,
+                                                        seed=seed, max_steps=max_steps)
         t0 = time.perf_counter()
         schedule, cert, repair = tighten(certifier, label, schedule, optimum)
         schedule, cert, repair["export"] = best_certified(certifier, label, schedule, cert, optimum)
@@ -521,12 +523,23 @@ def _prune_to(certifier: Certifier, label: str, schedule, cert: Certified, optim
 def tighten(certifier: Certifier, label: str, schedule, optimum: Optimum) -> tuple[list[int], Certified, dict]:
     """The planner's schedule made budget-tight: never exported over budget, at most the optimum + 1 fixes
     (`_step_to_within`, then `_prune_to`). Returns the schedule, its certified risk and what was done
-    (`actions`, in order)."""
+    (`actions`, in order). One not within the budget with more than the optimum + 1 fixes is returned as
+    planned, not repaired (`note` says why): `best_certified` never exports it."""
     schedule = sorted(schedule)
     cert = certifier.check(schedule, label)
     repair = {"planned": list(schedule), "planned_risk": cert.to_json(), "actions": []}
     if cert.verdict is None:
         repair["note"] = "no failure budget: exported as planned"
+        return schedule, cert, repair
+    if cert.verdict != WITHIN and optimum.fixes is not None and len(schedule) > optimum.fixes + 1:
+        # The repair steps one fix at a time until it certifies, adding where the legs say that helps most, and
+        # prunes only to the optimum + 1: from here it could be exported over the optimum only by dropping fixes
+        # while over the budget, down past the optimum's count. Its certifications (each the whole route, and
+        # most a long route's plan time) are not flown for a schedule that is then not exported.
+        repair["note"] = (f"not repaired: {cert.verdict} the budget with {len(schedule)} fixes, more than the "
+                          f"optimum's {optimum.fixes} + 1 (a repair adds a fix at a time until it certifies and "
+                          f"prunes only to {optimum.fixes + 1}, so it would not be exported over the optimum's "
+                          f"{optimum.fixes}, certified within)")
         return schedule, cert, repair
     schedule, cert = _step_to_within(certifier, label, schedule, cert, optimum, repair["actions"])
     if optimum.fixes is not None:
@@ -549,7 +562,8 @@ def best_certified(certifier: Certifier, label: str, schedule, cert: Certified,
 
     if cert.verdict is None:   # no budget: nothing to compare against
         return schedule, cert, {"source": "planner", "why": "no failure budget: the planner's schedule as planned"}
-    options = [("planner", list(schedule), cert)]   # `tighten` has certified it within
+    # `tighten` has certified the planner's within, unless it was left unrepaired
+    options = [("planner", list(schedule), cert)] if cert.verdict == WITHIN else []
     if optimum.schedule is not None:
         options.append(("optimum", list(optimum.schedule), optimum.certified))
     for row in optimum.curve:
