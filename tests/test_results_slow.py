@@ -30,17 +30,15 @@ def test_the_published_study_reproduces(tmp_path):
     run_study(spec, tmp_path / "study", StudyOptions(progress=False, figures=False, log=lambda _: None))
     assert rows(tmp_path / "study" / "summary.csv") == published
     # The product's CC-POMCP bounds the whole mission (issues 9 and 20): its mean cumulative collision is within
-    # the budget in every environment but TUNNEL, where it spends the budget and its mean is within one standard
-    # error of it (docs/RESULTS.md), under the paper's configuration, which exceeds it; its physical failure
-    # rate is under 10 %; and it surfaces less than the paper's configuration in at least two environments
-    # (TRAINING and TUNNEL).
+    # the budget in every environment, TUNNEL included, where the paper's configuration exceeds it; its physical
+    # failure rate is under 10 %; and it surfaces less than the paper's configuration in at least two
+    # environments (TRAINING, TUNNEL and the no-lanes ablation in docs/RESULTS.md).
     envs = ("training", "training-nolanes", "tunnel", "stt-paper")
     column = {name: {key: float(row[name]) for key, row in published.items()}
-              for name in ("collision_pct_mean", "collision_pct_std", "failure_rate", "localizations_mean", "runs")}
+              for name in ("collision_pct_mean", "failure_rate", "localizations_mean")}
     for env in envs:
         key = (env, "cc-pomcp")
-        standard_error = column["collision_pct_std"][key] / column["runs"][key] ** 0.5
-        assert column["collision_pct_mean"][key] <= 10.0 + (standard_error if env == "tunnel" else 0.0)
+        assert column["collision_pct_mean"][key] <= 10.0
         assert column["failure_rate"][key] < 0.10
     collision = column["collision_pct_mean"]
     assert collision[("tunnel", "cc-pomcp")] < collision[("tunnel", "cc-pomcp-paper")]
