@@ -42,6 +42,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from w2l_mission.solver.interface import KERNEL_OPTIONS
+
 # State slots after the metric model's own (0-15): the navigator's estimates, its accumulators since the last
 # fix, and its covariance (6 x 6, row-major, of x at the last fix).
 EST_E, EST_N, EST_ALONG, EST_CROSS = 16, 17, 18, 19
@@ -133,7 +135,7 @@ def _propagate(state, s, a, chord_r, chord_c):
             state[e_n] *= a
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def predict_covariance(state, chord_r, chord_c, surface_seconds, wind_m, walk_m_per_sqrt_m):
     """The covariance in `state`, in place, from the last fix to the GPS reading of this one: the legs since
     the fix (the accumulators; `chord` the dead-reckoned displacement since it), then the surface drift
@@ -156,7 +158,7 @@ def predict_covariance(state, chord_r, chord_c, surface_seconds, wind_m, walk_m_
     state[COV + n * P_COL + P_COL] += wind_m * wind_m
 
 
-@njit(cache=True, nogil=True)
+@njit(**KERNEL_OPTIONS)
 def navigator_fix(state, gps_r, gps_c, dr_r, dr_c, drift_r, drift_c, noise):
     """The Kalman update of a fix at `gps`: `dr` the dead-reckoned position where the vehicle surfaced, `drift`
     the surface drift the navigator predicts (forecast and estimated current over the surface time), `noise` the
