@@ -336,6 +336,14 @@ def fix_teaches(auv) -> bool:
     return getattr(auv, "kind", None) == "metric" and mf is not None and mf[MF_WEIGH_FIX] > 0.0
 
 
+def _belief_starts(legs: LegRisks, particles: np.ndarray, stream: int, here: int) -> np.ndarray:
+    """`legs.runs` executions drawn from the belief's `particles` (model states), seeded by `legs.seed`, the
+    passes' `stream` and the point `here`: the same belief gives the same draw."""
+    particles = np.ascontiguousarray(particles, STATE_DTYPE)
+    draw = np.random.default_rng(np.random.SeedSequence([int(legs.seed), stream, int(here)]))
+    return np.ascontiguousarray(particles[draw.integers(0, len(particles), int(legs.runs))])
+
+
 def posterior_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *, saturation: float,
                         max_steps: int = 0, threads: int = 0) -> LegRisks:
     """The leg risks from a fix at `here` on, as the belief after that fix sees them (docs/DESIGN.md, "The
@@ -347,9 +355,7 @@ def posterior_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *
     n_points = legs.risk.shape[0]
     risk = np.full((n_points, n_points), np.nan)
     settings = (simulator_of(auv), step_limit(n_points, max_steps), saturation)
-    particles = np.ascontiguousarray(particles, STATE_DTYPE)
-    draw = np.random.default_rng(np.random.SeedSequence([int(legs.seed), POSTERIOR_STREAM, int(here)]))
-    starts = np.ascontiguousarray(particles[draw.integers(0, len(particles), int(legs.runs))])
+    starts = _belief_starts(legs, particles, POSTERIOR_STREAM, here)
     reach: dict[int, int] = {}
 
     def one_pass(i):
@@ -368,9 +374,7 @@ def belief_leg_risks(auv, legs: LegRisks, particles: np.ndarray, here: int, *, s
     n_points = legs.risk.shape[0]
     risk = np.array(legs.risk)
     settings = (simulator_of(auv, step), step_limit(n_points, max_steps), saturation)
-    particles = np.ascontiguousarray(particles, STATE_DTYPE)
-    draw = np.random.default_rng(np.random.SeedSequence([int(legs.seed), DEPARTURE_STREAM, int(here)]))
-    starts = np.ascontiguousarray(particles[draw.integers(0, len(particles), int(legs.runs))])
+    starts = _belief_starts(legs, particles, DEPARTURE_STREAM, here)
     pass_seed = int(np.random.SeedSequence([int(legs.seed), DEPARTURE_STREAM, int(here), 1]).generate_state(1)[0])
     risk[here] = np.nan
     reach = dict(legs.reach or {})
